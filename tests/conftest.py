@@ -1,0 +1,28 @@
+"""Shared fixtures: where the published GA3C-CADRL checkpoint lives, if it is there at all."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def shared_dir() -> Path:
+    """The ``shared/`` folder beside the repository (override with MARL_EVO_SHARED)."""
+    return Path(os.environ.get("MARL_EVO_SHARED", REPO_ROOT.parent / "shared"))
+
+
+@pytest.fixture(scope="session")
+def ga3c_dir() -> Path:
+    path = shared_dir() / "ga3c_cadrl"
+    if not (path / "network_01900000.index").exists():
+        pytest.skip(f"published GA3C-CADRL checkpoint not found at {path} (set MARL_EVO_SHARED)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def ga3c_prefix(ga3c_dir: Path) -> str:
+    return str(ga3c_dir / "network_01900000")
