@@ -1,0 +1,78 @@
+"""PerfScore (paper, "Performance Score Formulation") as named per-step terms.
+
+With c_s the clearance to static obstacles and c_d the clearance to the nearest other agent:
+
+* ``goal``: +goal on the step the goal is reached (once per episode);
+* ``wall``: -wall_penalty on a step whose motion was stopped by a wall (the robot cannot pass into a
+  wall, so touching it is the paper's g_min < 0);
+* ``pedestrian``: -(1 - exp(c_d - pedestrian_distance)) while c_d <= pedestrian_distance;
+* ``progress`` (training shaping, not part of PerfScore): progress_weight x metres gained towards the goal.
+
+The per-step PerfScore is goal + wall + pedestrian; the episode PerfScore is its sum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from marl_evo.config import PerfScoreConfig
+
+PERFSCORE_TERMS = ("goal", "wall", "pedestrian")
+
+
+@dataclass(frozen=True)
+class StepScore:
+    """Per-step terms, each shaped like the agents they were computed for."""
+
+    goal: np.ndarray
+    wall: np.ndarray
+    pedestrian: np.ndarray
+    progress: np.ndarray
+
+    @property
+    def perfscore(self) -> np.ndarray:
+        return self.goal + self.wall + self.pedestrian
+
+    @property
+    def reward(self) -> np.ndarray:
+        """What a learner is trained on: PerfScore plus the shaping term."""
+        return self.perfscore + self.progress
+
+    def terms(self) -> dict[str, np.ndarray]:
+        return {"goal": self.goal, "wall": self.wall, "pedestrian": self.pedestrian, "progress": self.progress}
+
+
+def pedestrian_term(dynamic_clearance: np.ndarray, distance: np.ndarray | float) -> np.ndarray:
+    """-(1 - exp(c_d - d)) where c_d <= d, else 0."""
+    c = np.asarray(dynamic_clearance, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        value = -(1.0 - np.exp(np.minimum(c, distance) - distance))
+    return np.where(c <= distance, value, 0.0)
+
+
+def perfscore_step(
+    reached: np.ndarray,
+    wall_contact: np.ndarray,
+    dynamic_clearance: np.ndarray,
+    progress: np.ndarray,
+    config: PerfScoreConfig | None = None,
+    *,
+    goal: np.ndarray | float | None = None,
+    wall_penalty: np.ndarray | float | None = None,
+    pedestrian_distance: np.ndarray | float | None = None,
+    progress_weight: np.ndarray | float | None = None,
+) -> StepScore:
+    """The terms for one step. Parameters come from ``config`` or, per environment, from arrays."""
+    config = config or PerfScoreConfig()
+    goal = config.goal if goal is None else goal
+    wall_penalty = config.wall_penalty if wall_penalty is None else wall_penalty
+    distance = config.pedestrian_distance if pedestrian_distance is None else pedestrian_distance
+    weight = config.progress_weight if progress_weight is None else progress_weight
+    return StepScore(
+        goal=np.where(reached, goal, 0.0),
+        wall=np.where(wall_contact, -np.asarray(wall_penalty, dtype=np.float64), 0.0),
+        pedestrian=pedestrian_term(dynamic_clearance, distance),
+        progress=np.asarray(weight, dtype=np.float64) * progress,
+    )

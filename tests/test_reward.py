@@ -1,0 +1,66 @@
+"""PerfScore: every case of the paper's formula, with values worked out by hand."""
+
+import math
+
+import numpy as np
+import pytest
+
+from marl_evo.config import PerfScoreConfig
+from marl_evo.reward import pedestrian_term, perfscore_step
+
+
+def score(reached=False, wall=False, cd=math.inf, progress=0.0, config=None):
+    s = perfscore_step(np.array([reached]), np.array([wall]), np.array([cd]), np.array([progress]), config)
+    return s
+
+
+def test_goal_reached_gives_one():
+    s = score(reached=True)
+    assert s.goal[0] == 1.0 and s.perfscore[0] == 1.0
+
+
+def test_wall_collision_gives_minus_quarter():
+    s = score(wall=True)
+    assert s.wall[0] == -0.25 and s.perfscore[0] == -0.25
+
+
+@pytest.mark.parametrize(
+    "cd, expected",
+    [
+        (0.3, 0.0),  # at the threshold: -(1 - e^0) = 0
+        (0.2, -(1 - math.exp(-0.1))),  # -0.09516258...
+        (0.0, -(1 - math.exp(-0.3))),  # touching: -0.25918178...
+        (-0.2, -(1 - math.exp(-0.5))),  # overlapping: -0.39346934...
+        (0.31, 0.0),
+        (5.0, 0.0),
+        (math.inf, 0.0),
+    ],
+)
+def test_pedestrian_proximity(cd, expected):
+    assert score(cd=cd).pedestrian[0] == pytest.approx(expected, abs=1e-12)
+
+
+def test_hand_values():
+    assert pedestrian_term(np.array([0.2]), 0.3)[0] == pytest.approx(-0.0951625819640404, abs=1e-12)
+    assert pedestrian_term(np.array([0.0]), 0.3)[0] == pytest.approx(-0.2591817793182821, abs=1e-12)
+
+
+def test_otherwise_zero():
+    s = score(cd=1.0)
+    assert s.perfscore[0] == 0.0
+
+
+def test_terms_add_and_shaping_is_separate():
+    cfg = PerfScoreConfig(progress_weight=0.5)
+    s = score(reached=True, wall=True, cd=0.1, progress=0.4, config=cfg)
+    ped = -(1 - math.exp(-0.2))
+    assert s.perfscore[0] == pytest.approx(1.0 - 0.25 + ped)
+    assert s.progress[0] == pytest.approx(0.2)
+    assert s.reward[0] == pytest.approx(1.0 - 0.25 + ped + 0.2)
+
+
+def test_config_changes_terms():
+    cfg = PerfScoreConfig(goal=2.0, wall_penalty=0.5, pedestrian_distance=0.5)
+    s = score(reached=True, wall=True, cd=0.4, config=cfg)
+    assert s.goal[0] == 2.0 and s.wall[0] == -0.5
+    assert s.pedestrian[0] == pytest.approx(-(1 - math.exp(-0.1)))
