@@ -1,0 +1,131 @@
+"""The ``marl-evo`` command line: maps, episodes, benchmarks (and, as they land, training and evaluation)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from marl_evo.config import EnvConfig, VariableRanges, paper_ranges
+
+
+def _config(path: str | None) -> EnvConfig:
+    return EnvConfig() if path is None else EnvConfig.from_toml(path)
+
+
+def cmd_maps(args: argparse.Namespace) -> int:
+    from marl_evo.render.maps import save_gallery
+
+    ranges = paper_ranges() if args.ranges is None else VariableRanges.from_toml(args.ranges)
+    out = save_gallery(args.out, ranges, seed=args.seed, n=args.n)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    from marl_evo.maps import generate_map
+    from marl_evo.render.maps import save_map_png
+
+    config = _config(args.config)
+    world_map = generate_map(config, args.seed)
+    title = f"{config.map_family}, seed {args.seed}: " + ", ".join(f"{k}={v}" for k, v in list(config.variables().items())[:4])
+    out = save_map_png(world_map, args.out, title=title)
+    print(f"wrote {out} ({len(world_map.walls)} wall segments)")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from marl_evo.controllers import make_controller
+    from marl_evo.render.episode import EpisodeRecorder
+    from marl_evo.simulation import CrowdSimulation
+
+    config = _config(args.config)
+    if args.robot == "random":
+        sim = CrowdSimulation(config)
+    else:
+        sim = CrowdSimulation(config, controllers={args.robot: make_controller(args.robot)}, robot_controller=args.robot)
+    sim.reset([args.seed])
+    recorder = EpisodeRecorder(sim, size=args.size)
+    rng = np.random.default_rng(args.seed)
+    steps = min(args.steps, config.max_steps)
+    for _ in range(steps):
+        actions = np.zeros((1, sim.num_agents, 2))
+        if args.robot == "random":
+            actions[0, 0] = [rng.uniform(0, config.robot_speed), rng.uniform(-config.robot_max_turn, config.robot_max_turn)]
+        result = sim.step(actions)
+        recorder.record()
+        if result.done[0, 0]:
+            break
+    out = recorder.save_gif(args.out, fps=int(round(1 / config.dt)))
+    print(f"wrote {out} ({len(recorder.frames)} frames)")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from marl_evo.bench import format_table, run
+
+    sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
+    rows = run(sections, quick=args.quick)
+    print(format_table(rows))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="marl-evo",
+        description="Crowd-navigation environments, PerfScore evaluation and evolutionary curriculum training "
+        "(after 'Evolutionary Curriculum Training for DRL-Based Navigation Systems').",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("maps", help="write a gallery of generated maps: each map variable swept over its range",
+                       description="Write the paper's map-comparison figure: one row per map variable (room number, "
+                       "room size, corridor width, convexity) swept over its training range, the others moderate.")
+    p.add_argument("--out", default="gallery.png", help="PNG file to write (default: gallery.png)")
+    p.add_argument("--ranges", default=None, help="ranges TOML (default: the paper's training ranges)")
+    p.add_argument("--seed", type=int, default=0, help="map seed shared by every panel (default: 0)")
+    p.add_argument("-n", type=int, default=5, help="values per variable (default: 5)")
+    p.set_defaults(func=cmd_maps)
+
+    p = sub.add_parser("map", help="draw one generated map", description="Generate one map from a config and draw it.")
+    p.add_argument("--config", default=None, help="EnvConfig TOML (default: the built-in defaults)")
+    p.add_argument("--seed", type=int, default=0, help="map seed (default: 0)")
+    p.add_argument("--out", default="map.png", help="PNG file to write (default: map.png)")
+    p.set_defaults(func=cmd_map)
+
+    p = sub.add_parser("render", help="write an animation of one episode",
+                       description="Run one seeded episode and write it as an animated GIF: walls, agents and "
+                       "headings, the robot's lidar, goal and trail.")
+    p.add_argument("--config", default=None, help="EnvConfig TOML (default: the built-in defaults)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p.add_argument("--out", default="episode.gif", help="GIF file to write (default: episode.gif)")
+    p.add_argument("--robot", default="straight", help="robot controller: 'random' or a registered controller "
+                   "name such as 'straight' (default: straight)")
+    p.add_argument("--steps", type=int, default=150, help="most steps to record (default: 150)")
+    p.add_argument("--size", type=int, default=480, help="frame side in pixels (default: 480)")
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("bench", help="measure the speed of maps, geometry and simulation, print a table",
+                       description="Measure on this machine: maps per second, lidar and clearance kernels, "
+                       "PettingZoo and batched env-steps per second. Prints a Markdown table.")
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
+    p.add_argument("--only", default=None, help="comma-separated sections: maps, geometry, simulation")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:  # bad input: a clear message, no traceback
+        print(f"marl-evo {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
