@@ -163,8 +163,9 @@ class EnvConfig:
     # --- fixed parameters ---
     map_family: str = "rooms"
     """Registered map family: rooms, empty, forest, campus, irregular."""
-    arena_size: float = 20.0
-    """Side of the open arena [m]; rooms are laid out on a square of this side per four rooms."""
+    arena_size: float = 28.0
+    """Side of the open arena [m]; rooms are laid out on a square of this side per four rooms (room
+    sides grow with it: 4.4-7.5 m at room_size 0.5 and 5.8-10 m at room_size 1 for 28 m)."""
     dt: float = 0.2
     time_limit: float = 30.0
     robot_radius: float = 0.5

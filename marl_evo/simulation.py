@@ -21,11 +21,10 @@ from marl_evo.controllers.base import Controller, make_controller
 from marl_evo.reward import StepScore, perfscore_step
 from marl_evo.sensors.observation import observation_size, observe
 from marl_evo.world.core import check_actions, load_scenario, step_world
-from marl_evo.world.scenario import Scenario, build_scenario
+from marl_evo.world.scenario import SCRIPTED_WALKERS, Scenario, build_scenario
 from marl_evo.world.state import ROBOT, WorldState
 
 EXTERNAL = "external"
-SCRIPTED_WALKERS = frozenset({"static", "linear", "circle", "random_walk"})
 
 
 @dataclass(frozen=True)

@@ -103,9 +103,9 @@ def build_scenario(
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's."""
     gens = episode_generators(seed)
     world_map = map_for(config, seed, map_pool)
-    robot_rng, ped_rng = gens["robot"], gens["pedestrians"]
+    robot_rng, rng = gens["robot"], gens["pedestrians"]
 
-    start, goal = draw_start_goal(world_map, config, robot_rng, config.robot_radius)
+    start, goal = draw_start_goal(world_map, config, robot_rng)
     robot = AgentSpec(
         controller="external",
         position=start,
@@ -115,163 +115,197 @@ def build_scenario(
         max_turn=config.robot_max_turn,
         goal=goal,
     )
-    agents = [robot]
     n = config.pedestrian_number
     names = (
         [pedestrian_controller] * n
         if pedestrian_controller is not None
-        else pedestrian_controllers(n, config.pedestrian_policy, ped_rng)
+        else pedestrian_controllers(n, config.pedestrian_policy, rng)
     )
-    radii = ped_rng.uniform(config.pedestrian_radius_min, config.pedestrian_radius_max, n)
-    taken = [(start, config.robot_radius), (goal, config.robot_radius)]
-    for name, r in zip(names, radii):
-        agents.append(_pedestrian(name, float(r), world_map, config, ped_rng, taken))
-        taken.append((agents[-1].position, float(r)))
+    radii = rng.uniform(config.pedestrian_radius_min, config.pedestrian_radius_max, n)
+    headings = rng.uniform(-np.pi, np.pi, n)
+    starts = _pedestrian_starts(world_map, radii, [(start, config.robot_radius), (goal, config.robot_radius)], rng)
+    goals = starts.copy()
+    plans: list[AgentPlan] = [AgentPlan(waypoints=p[None].copy()) for p in starts]
+    kinds = np.array(names, dtype=object)
+    mean, spread = config.pedestrian_speed, config.pedestrian_speed_spread
+    walkers = WalkerPaths(world_map)
+    linear = np.flatnonzero(kinds == "linear")
+    for i, plan in zip(linear, walkers.linear(starts[linear], radii[linear], mean, rng)):
+        plans[i] = plan
+    circle = np.flatnonzero(kinds == "circle")
+    speeds = mean * rng.uniform(1 - spread, 1 + spread, len(circle))
+    for i, plan in zip(circle, walkers.circle(starts[circle], radii[circle], speeds, rng)):
+        plans[i] = plan
+    walk = np.flatnonzero(kinds == "random_walk")
+    for i, plan in zip(walk, walkers.random_walk(starts[walk], radii[walk], config, rng)):
+        plans[i] = plan
+    agents = [robot]
+    for i, name in enumerate(names):
+        scripted = name in SCRIPTED_WALKERS
+        if not scripted:  # a policy or a classical model: a goal of its own, drawn like the robot's
+            starts[i], goals[i] = draw_start_goal(world_map, config, rng)
+        agents.append(
+            AgentSpec(
+                controller=name,
+                position=starts[i],
+                heading=float(headings[i]),
+                radius=float(radii[i]),
+                v_max=(mean * (1 + spread) if name in ("circle", "random_walk") else mean) if scripted else mean,
+                max_turn=np.pi if scripted else config.robot_max_turn,
+                goal=goals[i],
+                plan=plans[i],
+            )
+        )
     return Scenario(config, seed, world_map, tuple(agents), episode_key(seed))
 
 
+SCRIPTED_WALKERS = frozenset({"static", "linear", "circle", "random_walk"})
+"""Controllers that follow a drawn plan; every other controller gets a goal of its own."""
+
+
 def draw_start_goal(
-    world_map: Map, config: EnvConfig, rng: np.random.Generator, radius: float, tries: int = 200
+    world_map: Map, config: EnvConfig, rng: np.random.Generator, tries: int = 50
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A start and a reachable goal whose straight distance lies in [goal_distance_min, goal_distance_max]."""
-    clearance = radius + 0.1
+    """A start and a goal whose straight distance lies in [goal_distance_min, goal_distance_max], both
+    with the robot's clearance (+0.1 m); the map is connected for such a disc, so the goal is reachable.
+    A map too small for goal_distance_min gives the farthest pair found within goal_distance_max."""
+    clearance = config.robot_radius + 0.1
     lo, hi = config.goal_distance_min, config.goal_distance_max
-    best = None
+    best, best_d = None, -1.0
     for _ in range(tries):
-        start = world_map.sample_free(rng, 1, clearance)[0]
-        goals = world_map.sample_free(rng, 16, clearance)
+        points = world_map.sample_free(rng, 32, clearance)
+        start, goals = points[0], points[1:]
         d = np.linalg.norm(goals - start, axis=1)
         ok = np.flatnonzero((d >= lo) & (d <= hi))
-        for i in ok:
-            if np.isfinite(world_map.shortest_path_length(start, goals[i], radius)):
-                return start, goals[i]
-        if best is None and len(d):
-            best = (start, goals[int(np.argmax(np.minimum(d, hi)))])
-    if best is not None and np.isfinite(world_map.shortest_path_length(best[0], best[1], radius)):
-        return best
-    raise RuntimeError(
-        f"no start and goal {lo:g}-{hi:g} m apart found in a {world_map.family} map after {tries} tries; "
-        "widen goal_distance_min/goal_distance_max"
-    )
-
-
-def _far_from(points: np.ndarray, r: float, taken: list[tuple[np.ndarray, float]], gap: float) -> np.ndarray:
-    ok = np.ones(len(points), bool)
-    for p, rp in taken:
-        ok &= np.linalg.norm(points - p, axis=1) >= r + rp + gap
-    return ok
-
-
-def _pedestrian(
-    name: str,
-    r: float,
-    world_map: Map,
-    config: EnvConfig,
-    rng: np.random.Generator,
-    taken: list[tuple[np.ndarray, float]],
-) -> AgentSpec:
-    clearance = r + PATH_MARGIN
-    candidates = world_map.sample_free(rng, 16, clearance)
-    ok = np.flatnonzero(_far_from(candidates, r, taken, 0.3))
-    start = candidates[ok[0]] if len(ok) else candidates[0]
-    mean = config.pedestrian_speed
-    spread = config.pedestrian_speed_spread
-    v_top = max(mean * (1 + spread), 1e-6)
-    plan = AgentPlan()
-    goal = start.copy()
-    if name == "linear":
-        plan = _linear_plan(world_map, start, clearance, mean, rng)
-    elif name == "circle":
-        plan, start = _circle_plan(world_map, start, clearance, mean * rng.uniform(1 - spread, 1 + spread), rng)
-        goal = start.copy()
-    elif name == "random_walk":
-        plan = _random_walk_plan(world_map, start, clearance, config, rng)
-    elif name not in ("static",):
-        # a non-scripted controller (a policy, a classical model): a goal of its own, drawn like the robot's
-        start, goal = draw_start_goal(world_map, config, rng, r)
-        v_top = mean
-    return AgentSpec(
-        controller=name,
-        position=np.asarray(start, float),
-        heading=float(rng.uniform(-np.pi, np.pi)),
-        radius=r,
-        v_max=v_top if name not in ("linear", "static") else max(mean, 1e-6),
-        max_turn=np.pi if name in ("static", "linear", "circle", "random_walk") else config.robot_max_turn,
-        goal=np.asarray(goal, float),
-        plan=plan,
-    )
-
-
-def segments_clear(world_map: Map, a: np.ndarray, b: np.ndarray, clearance: float) -> np.ndarray:
-    """For segments a[i] -> b[i] starting in free space with ``clearance``, whether a disc of radius
-    ``clearance`` can walk straight along them (the compiled disc sweep against the walls)."""
-    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    walls = world_map.walls
-    if len(walls) == 0:
-        return np.ones(len(a), bool)
-    m = len(a)
-    frac = sweep_discs(
-        a[None], (b - a)[None], np.full((1, m), float(clearance)), np.ones((1, m), bool),
-        walls[None], np.array([len(walls)]), skin=0.0,
-    )[0]
-    return frac >= 1.0
-
-
-def _linear_plan(world_map: Map, start: np.ndarray, clearance: float, speed: float, rng) -> AgentPlan:
-    """Back and forth between the start and a point 3-10 m away in a straight free line."""
-    for _ in range(8):
-        angles = rng.uniform(-np.pi, np.pi, 16)
-        lengths = rng.uniform(3.0, 10.0, 16)
-        ends = start + lengths[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
-        ok = np.flatnonzero(segments_clear(world_map, np.repeat(start[None], 16, 0), ends, clearance))
         if len(ok):
-            end = ends[ok[0]]
-            return AgentPlan(waypoints=np.stack([end, start]), speed=speed, speed_range=(speed, speed))
-    # a cramped spot: shorter legs
-    for scale in (1.5, 0.75):
-        angles = rng.uniform(-np.pi, np.pi, 32)
-        ends = start + scale * np.stack([np.cos(angles), np.sin(angles)], 1)
-        ok = np.flatnonzero(segments_clear(world_map, np.repeat(start[None], 32, 0), ends, clearance))
-        if len(ok):
-            return AgentPlan(waypoints=np.stack([ends[ok[0]], start]), speed=speed, speed_range=(speed, speed))
-    return AgentPlan(waypoints=start[None].copy())
+            return start, goals[ok[0]]
+        d = np.where(d <= hi, d, -1.0)
+        if d.max() > best_d:
+            best, best_d = (start, goals[int(np.argmax(d))]), float(d.max())
+    if best is None:
+        raise RuntimeError(f"no start and goal within {hi:g} m found in a {world_map.family} map")
+    return best
 
 
-def _circle_plan(world_map: Map, start: np.ndarray, clearance: float, speed: float, rng):
-    """A circle of radius 1-3 m through free space; returns the plan and the start on the circle."""
-    k = 24
-    phis = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
-    ring = np.stack([np.cos(phis), np.sin(phis)], 1)
-    for radius in (3.0, 2.0, 1.5, 1.0, 0.6):
-        for _ in range(4):
-            r = radius * rng.uniform(0.8, 1.0)
-            phase = rng.uniform(-np.pi, np.pi)
-            center = start - r * np.array([np.cos(phase), np.sin(phase)])
-            pts = center + r * ring
-            if segments_clear(world_map, pts, np.roll(pts, -1, axis=0), clearance).all():
-                omega = speed / r * (1.0 if rng.random() < 0.5 else -1.0)
-                return AgentPlan(circle_center=tuple(center), circle_radius=r, circle_omega=omega, circle_phase=phase), start
-    return AgentPlan(waypoints=start[None].copy()), start
+def _pedestrian_starts(
+    world_map: Map, radii: np.ndarray, taken: list[tuple[np.ndarray, float]], rng: np.random.Generator
+) -> np.ndarray:
+    """Start points with each walker's clearance, kept apart from the robot's start and goal and from each
+    other where space allows."""
+    n = len(radii)
+    if n == 0:
+        return np.zeros((0, 2))
+    clearance = float(radii.max()) + PATH_MARGIN
+    candidates = world_map.sample_free(rng, 4 * n + 8, clearance)
+    used = np.zeros(len(candidates), bool)
+    out = np.empty((n, 2))
+    placed: list[tuple[np.ndarray, float]] = list(taken)
+    for i, r in enumerate(radii):
+        ok = ~used
+        for p, rp in placed:
+            ok &= np.hypot(*(candidates - p).T) >= r + rp + 0.3
+        pick = int(np.flatnonzero(ok)[0]) if ok.any() else int(np.flatnonzero(~used)[0] if (~used).any() else 0)
+        used[pick] = True
+        out[i] = candidates[pick]
+        placed.append((out[i], float(r)))
+    return out
 
 
-def _random_walk_plan(world_map: Map, start: np.ndarray, clearance: float, config: EnvConfig, rng) -> AgentPlan:
-    """A chain of nearby waypoints, each reachable in a straight line from the previous one, walked forth
-    and back; a new speed around the mean every ``random_walk_period`` seconds (drawn during the step)."""
-    mean, spread = config.pedestrian_speed, config.pedestrian_speed_spread
-    points = [start]
-    for _ in range(MAX_WAYPOINTS // 2):
-        here = points[-1]
-        angles = rng.uniform(-np.pi, np.pi, 12)
-        lengths = rng.uniform(0.5, config.random_walk_range, 12)
-        ends = here + lengths[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
-        ok = np.flatnonzero(segments_clear(world_map, np.repeat(here[None], 12, 0), ends, clearance))
-        points.append(ends[ok[0]] if len(ok) else here)
-    waypoints = np.array(points[1:] + points[-2::-1])  # forth, then back to the start: every leg is walkable
-    low, high = mean * (1 - spread), mean * (1 + spread)
-    return AgentPlan(
-        waypoints=waypoints,
-        speed=float(rng.uniform(low, high)),
-        speed_range=(low, high),
-        period=config.random_walk_period,
-    )
+class WalkerPaths:
+    """Draws walkable paths for many walkers at once: every candidate leg of every walker is checked in
+    one compiled disc sweep against the map's walls."""
+
+    def __init__(self, world_map: Map) -> None:
+        self.walls = world_map.walls[None]
+        self.n_walls = np.array([len(world_map.walls)])
+
+    def clear(self, a: np.ndarray, b: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+        """Whether discs of radius ``clearance`` walk a[i] -> b[i] untouched (a[i] in free space)."""
+        m = len(a)
+        if m == 0 or self.n_walls[0] == 0:
+            return np.ones(m, bool)
+        frac = sweep_discs(a[None], (b - a)[None], np.asarray(clearance, float)[None], np.ones((1, m), bool),
+                           self.walls, self.n_walls, skin=0.0)
+        return frac[0] >= 1.0
+
+    def _first_ok(self, starts, clearance, lengths, angles):
+        """For each walker (rows), the first candidate end (columns) reachable in a straight line, or NaN."""
+        n, k = lengths.shape
+        ends = starts[:, None, :] + lengths[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+        ok = self.clear(np.repeat(starts, k, 0), ends.reshape(-1, 2), np.repeat(clearance, k)).reshape(n, k)
+        first = np.argmax(ok, axis=1)
+        chosen = ends[np.arange(n), first]
+        chosen[~ok.any(axis=1)] = np.nan
+        return chosen
+
+    def linear(self, starts, radii, speed: float, rng) -> list[AgentPlan]:
+        """Back and forth between the start and a point 3-10 m away (shorter legs in cramped spots)."""
+        n = len(starts)
+        clearance = radii + PATH_MARGIN
+        ends = self._first_ok(starts, clearance, rng.uniform(3.0, 10.0, (n, 32)), rng.uniform(-np.pi, np.pi, (n, 32)))
+        for scale in (1.5, 0.75):
+            missing = np.isnan(ends[:, 0])
+            if not missing.any():
+                break
+            k = int(missing.sum())
+            ends[missing] = self._first_ok(starts[missing], clearance[missing], np.full((k, 32), scale),
+                                           rng.uniform(-np.pi, np.pi, (k, 32)))
+        plans = []
+        for p, q in zip(starts, ends):
+            if np.isnan(q[0]):
+                plans.append(AgentPlan(waypoints=p[None].copy()))
+            else:
+                plans.append(AgentPlan(waypoints=np.stack([q, p]), speed=speed, speed_range=(speed, speed)))
+        return plans
+
+    def circle(self, starts, radii, speeds, rng, chords: int = 24) -> list[AgentPlan]:
+        """A circle of radius 0.6-3 m through the start, inside free space."""
+        n = len(starts)
+        if n == 0:
+            return []
+        levels = np.array([3.0, 2.0, 1.5, 1.0, 0.6])
+        tries = 4
+        sizes = (levels[None, :, None] * rng.uniform(0.8, 1.0, (n, len(levels), tries))).reshape(n, -1)
+        phases = rng.uniform(-np.pi, np.pi, sizes.shape)
+        centers = starts[:, None, :] - sizes[..., None] * np.stack([np.cos(phases), np.sin(phases)], -1)
+        phi = np.linspace(0.0, 2 * np.pi, chords, endpoint=False)
+        ring = np.stack([np.cos(phi), np.sin(phi)], -1)
+        pts = centers[:, :, None, :] + sizes[..., None, None] * ring  # [n, c, chords, 2]
+        a = pts.reshape(-1, 2)
+        b = np.roll(pts, -1, axis=2).reshape(-1, 2)
+        clearance = np.repeat(radii + PATH_MARGIN, sizes.shape[1] * chords)
+        ok = self.clear(a, b, clearance).reshape(n, -1, chords).all(axis=2)
+        plans = []
+        for i in range(n):
+            if not ok[i].any():
+                plans.append(AgentPlan(waypoints=starts[i][None].copy()))
+                continue
+            j = int(np.argmax(ok[i]))
+            direction = 1.0 if rng.random() < 0.5 else -1.0
+            plans.append(AgentPlan(circle_center=tuple(centers[i, j]), circle_radius=float(sizes[i, j]),
+                                   circle_omega=direction * float(speeds[i]) / float(sizes[i, j]),
+                                   circle_phase=float(phases[i, j])))
+        return plans
+
+    def random_walk(self, starts, radii, config: EnvConfig, rng) -> list[AgentPlan]:
+        """Chains of nearby waypoints, each reachable in a straight line from the previous one, walked forth
+        and back; a new speed around the mean every ``random_walk_period`` seconds (drawn in the step)."""
+        n = len(starts)
+        if n == 0:
+            return []
+        clearance = radii + PATH_MARGIN
+        chain = [starts]
+        for _ in range(MAX_WAYPOINTS // 2):
+            here = chain[-1]
+            nxt = self._first_ok(here, clearance, rng.uniform(0.5, config.random_walk_range, (n, 12)),
+                                 rng.uniform(-np.pi, np.pi, (n, 12)))
+            stuck = np.isnan(nxt[:, 0])
+            nxt[stuck] = here[stuck]
+            chain.append(nxt)
+        points = np.stack(chain, axis=1)  # [n, 17, 2]
+        waypoints = np.concatenate([points[:, 1:], points[:, -2::-1]], axis=1)  # forth, then back to the start
+        mean, spread = config.pedestrian_speed, config.pedestrian_speed_spread
+        low, high = mean * (1 - spread), mean * (1 + spread)
+        speeds = rng.uniform(low, high, n)
+        return [AgentPlan(waypoints=waypoints[i], speed=float(speeds[i]), speed_range=(low, high),
+                          period=config.random_walk_period) for i in range(n)]

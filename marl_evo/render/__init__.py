@@ -1,0 +1,1 @@
+"""Drawing maps and episodes (matplotlib is imported lazily, inside the functions)."""
