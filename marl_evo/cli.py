@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 from marl_evo.config import EnvConfig, VariableRanges, paper_ranges
 
@@ -73,6 +73,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+COMMAND_MODULES = (
+    "marl_evo.commands.train",
+    "marl_evo.commands.evaluate",
+    "marl_evo.commands.sensitivity",
+    "marl_evo.commands.matrix",
+    "marl_evo.commands.demo",
+)
+"""Sub-commands that live in modules of their own (each exposes ``add_parser(subparsers)``)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="marl-evo",
@@ -114,6 +124,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
     p.add_argument("--only", default=None, help="comma-separated sections: maps, geometry, simulation")
     p.set_defaults(func=cmd_bench)
+
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command this version does not ship yet
+                continue
+            raise
+        module.add_parser(sub)
     return parser
 
 

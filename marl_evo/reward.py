@@ -20,6 +20,7 @@ import numpy as np
 from marl_evo.config import PerfScoreConfig
 
 PERFSCORE_TERMS = ("goal", "wall", "pedestrian")
+_DEFAULT = PerfScoreConfig()
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ def perfscore_step(
     progress_weight: np.ndarray | float | None = None,
 ) -> StepScore:
     """The terms for one step. Parameters come from ``config`` or, per environment, from arrays."""
-    config = config or PerfScoreConfig()
+    config = config or _DEFAULT
     goal = config.goal if goal is None else goal
     wall_penalty = config.wall_penalty if wall_penalty is None else wall_penalty
     distance = config.pedestrian_distance if pedestrian_distance is None else pedestrian_distance
