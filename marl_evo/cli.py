@@ -11,7 +11,15 @@ from marl_evo.config import EnvConfig, VariableRanges, paper_ranges
 
 
 def _config(path: str | None) -> EnvConfig:
-    return EnvConfig() if path is None else EnvConfig.from_toml(path)
+    """An EnvConfig TOML, or a ranges TOML (whose moderate config is used)."""
+    if path is None:
+        return EnvConfig()
+    from marl_evo.config import load_toml
+
+    if "ranges" in load_toml(path):
+        print(f"{path} holds variable ranges: using their moderate config", file=sys.stderr)
+        return VariableRanges.from_toml(path).moderate()
+    return EnvConfig.from_toml(path)
 
 
 def cmd_maps(args: argparse.Namespace) -> int:
@@ -42,7 +50,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from marl_evo.render.episode import EpisodeRecorder
     from marl_evo.simulation import CrowdSimulation
 
-    config = _config(args.config)
+    config = _config(args.config).replace(end_on_collision=False)  # as in evaluation: collisions go on
     if args.robot == "random":
         sim = CrowdSimulation(config)
     else:
@@ -108,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="write an animation of one episode",
                        description="Run one seeded episode and write it as an animated GIF: walls, agents and "
-                       "headings, the robot's lidar, goal and trail.")
+                       "headings, the robot's lidar, goal and trail. As in evaluation, a collision does not "
+                       "end the episode; it ends at the goal or the time limit.")
     p.add_argument("--config", default=None, help="EnvConfig TOML (default: the built-in defaults)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     p.add_argument("--out", default="episode.gif", help="GIF file to write (default: episode.gif)")

@@ -109,15 +109,15 @@ def draw_frame(world_map, history: list[FrameData], size: int = 480) -> np.ndarr
     robot = f.pos[ROBOT]
     angles = f.heading[ROBOT] + 2 * np.pi * np.arange(len(f.lidar)) / max(len(f.lidar), 1)
     hits = robot + f.lidar[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
-    ax.scatter(hits[:, 0], hits[:, 1], s=1.5, c="tab:red", alpha=0.6, linewidths=0)
+    ax.scatter(hits[:, 0], hits[:, 1], s=1.5, c="tab:red", alpha=0.6, linewidths=0, zorder=4)
     trail = np.array([h.pos[ROBOT] for h in history])
-    ax.plot(trail[:, 0], trail[:, 1], "-", color="tab:blue", lw=1.2, alpha=0.7)
-    ax.plot(*f.goal, marker="*", ms=14, color="gold", mec="black")
+    ax.plot(trail[:, 0], trail[:, 1], "-", color="tab:blue", lw=1.2, alpha=0.7, zorder=5)
+    ax.plot(*f.goal, marker="*", ms=14, color="gold", mec="black", zorder=5)
     for i in np.flatnonzero(f.present):
         color = "tab:blue" if i == ROBOT else "tab:orange"
-        ax.add_patch(Circle(f.pos[i], f.radius[i], fc=color, ec="black", lw=0.6, alpha=0.9))
+        ax.add_patch(Circle(f.pos[i], f.radius[i], fc=color, ec="black", lw=0.6, alpha=0.9, zorder=6))
         tip = f.pos[i] + f.radius[i] * np.array([np.cos(f.heading[i]), np.sin(f.heading[i])])
-        ax.plot([f.pos[i, 0], tip[0]], [f.pos[i, 1], tip[1]], "k-", lw=0.8)
+        ax.plot([f.pos[i, 0], tip[0]], [f.pos[i, 1], tip[1]], "k-", lw=0.8, zorder=7)
     ax.text(0.01, 0.99, f"t = {f.step}", transform=ax.transAxes, va="top", fontsize=8)
     ax.set_axis_off()
     canvas.draw()
