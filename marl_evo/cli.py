@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            if exc.name == name:  # a command this version does not ship yet
+            if exc.name and name.startswith(exc.name):  # a command this version does not ship
                 continue
             raise
         module.add_parser(sub)
