@@ -159,14 +159,23 @@ class CrowdSimulation:
                 new[:, : old.shape[1]] = old
                 setattr(self, attr, new)
 
-    def reset(self, seeds: Sequence[int], envs: Sequence[int] | np.ndarray | None = None) -> None:
-        """Start new episodes in slots ``envs`` (default: all) with the given seeds."""
+    def reset(
+        self,
+        seeds: Sequence[int],
+        envs: Sequence[int] | np.ndarray | None = None,
+        map_indices: Sequence[int] | None = None,
+    ) -> None:
+        """Start new episodes in slots ``envs`` (default: all) with the given seeds; ``map_indices``
+        (one per slot) picks each episode's cached map by number instead of drawing it."""
         envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64)
         if len(seeds) != len(envs):
             raise ValueError(f"{len(seeds)} seeds for {len(envs)} environments")
-        for env, seed in zip(envs, seeds):
+        if map_indices is not None and len(map_indices) != len(envs):
+            raise ValueError(f"{len(map_indices)} map indices for {len(envs)} environments")
+        for j, (env, seed) in enumerate(zip(envs, seeds)):
             scenario = build_scenario(
-                self.configs[env], int(seed), pedestrian_controller=self.pedestrian_controller, map_pool=self.map_pool
+                self.configs[env], int(seed), pedestrian_controller=self.pedestrian_controller, map_pool=self.map_pool,
+                map_index=None if map_indices is None else int(map_indices[j]),
             )
             self.state = load_scenario(self.state, int(env), scenario)
             self._grow_bookkeeping()

@@ -70,6 +70,7 @@ def make_controller(name: str, **kwargs) -> Controller:
 def _load_builtin() -> None:
     import marl_evo.controllers.scripted  # noqa: F401
     import marl_evo.controllers.policy  # noqa: F401
+    import marl_evo.controllers.classical  # noqa: F401
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

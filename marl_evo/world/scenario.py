@@ -84,8 +84,14 @@ def _cached_map(config: EnvConfig, map_seed: int) -> Map:
     return generate_map(config, map_seed)
 
 
-def map_for(config: EnvConfig, seed: int, map_pool: int | None = None) -> Map:
-    """The map of an episode: its own (seeded from the episode) or one of ``map_pool`` cached maps."""
+def map_for(config: EnvConfig, seed: int, map_pool: int | None = None, map_index: int | None = None) -> Map:
+    """The map of an episode: its own (seeded from the episode) or one of ``map_pool`` cached maps.
+    ``map_index`` picks cached map number ``map_index`` directly (the map a pool draw of that number
+    gives), so that an evaluation can say which of its maps each episode uses."""
+    if map_index is not None:
+        if isinstance(map_index, bool) or not isinstance(map_index, (int, np.integer)) or map_index < 0:
+            raise ValueError(f"map_index = {map_index!r}: expected a non-negative integer")
+        return _cached_map(config, int(map_index))
     rng = episode_generators(seed)["map"]
     if map_pool is None:
         return generate_map(config, rng)
@@ -98,11 +104,12 @@ def build_scenario(
     *,
     pedestrian_controller: str | None = None,
     map_pool: int | None = None,
+    map_index: int | None = None,
 ) -> Scenario:
     """Draw an episode. ``pedestrian_controller`` overrides the config's scripted mix for every pedestrian
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's."""
     gens = episode_generators(seed)
-    world_map = map_for(config, seed, map_pool)
+    world_map = map_for(config, seed, map_pool, map_index)
     robot_rng, rng = gens["robot"], gens["pedestrians"]
 
     start, goal = draw_start_goal(world_map, config, robot_rng)

@@ -1,0 +1,1 @@
+"""Sub-commands of ``marl-evo``; each module exposes ``add_parser(subparsers)``."""

@@ -1,0 +1,63 @@
+"""Helpers the evaluation sub-commands share: executor options, policy discovery, spec lists."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+GA3C_CHECKPOINT = "network_01900000"
+
+
+def add_executor_arguments(p: argparse.ArgumentParser, workers: int | None = None) -> None:
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where chunks run: a local process pool (default) or Ray (optional extra: "
+                   "pip install \"marl-evo[ray]\")")
+    default = "the CPU count" if workers is None else str(workers)
+    p.add_argument("--workers", type=int, default=workers,
+                   help=f"worker processes (local) or CPUs of a local Ray cluster (default: {default}; "
+                   "0 = in this process)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def check_executor_arguments(args: argparse.Namespace) -> None:
+    if args.workers is not None and args.workers < 0:
+        raise ValueError(f"--workers {args.workers}: expected a non-negative integer")
+    if args.address and args.executor != "ray":
+        raise ValueError("--address is for --executor ray")
+    if args.executor == "ray":
+        from marl_evo.executors import _import_ray
+
+        _import_ray()  # a clear error now, before any work, if Ray is not installed
+
+
+def split_specs(text: str | None) -> list[str]:
+    """Comma-separated policy specs, stripped, empty entries dropped."""
+    return [s.strip() for s in (text or "").split(",") if s.strip()]
+
+
+def find_ga3c(explicit: str | None = None) -> str | None:
+    """The published GA3C-CADRL spec: ``explicit`` (a spec or a checkpoint prefix), else the checkpoint
+    in ``$MARL_EVO_SHARED/ga3c_cadrl`` or in ``../shared/ga3c_cadrl`` next to the working directory."""
+    if explicit:
+        return explicit if explicit.startswith("ga3c-cadrl:") else f"ga3c-cadrl:{explicit}"
+    candidates = []
+    if os.environ.get("MARL_EVO_SHARED"):
+        candidates.append(Path(os.environ["MARL_EVO_SHARED"]) / "ga3c_cadrl")
+    candidates += [Path.cwd().parent / "shared" / "ga3c_cadrl", Path.cwd() / "shared" / "ga3c_cadrl"]
+    for folder in candidates:
+        prefix = folder / GA3C_CHECKPOINT
+        if Path(str(prefix) + ".index").is_file():
+            return f"ga3c-cadrl:{prefix}"
+    return None
+
+
+def shipped_policies(root: str | Path | None = None) -> list[str]:
+    """Trained checkpoints the project ships under ``policies/`` (run folders with a policy.pt, or .pt
+    files), as policy specs."""
+    base = Path(root) if root is not None else Path(__file__).resolve().parents[2] / "policies"
+    if not base.is_dir():
+        return []
+    found = sorted({str(p.parent) for p in base.glob("*/policy.pt")} | {str(p) for p in base.glob("*.pt")})
+    return found

@@ -1,0 +1,185 @@
+"""``marl-evo evaluate``: batched seeded rollouts of a policy, with success, collisions and PerfScore."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from marl_evo.commands.common import add_executor_arguments
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from marl_evo.config import EnvConfig
+    from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
+    from marl_evo.evaluation.rollout import format_summary, run_seeds, summarize
+
+    config_files = args.config or [None]
+    configs = [EnvConfig() if path is None else EnvConfig.from_toml(path) for path in config_files]
+    if args.episodes < 1:
+        raise ValueError(f"--episodes {args.episodes}: expected a positive integer")
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed}: expected a non-negative integer")
+    if args.num_envs < 1:
+        raise ValueError(f"--num-envs {args.num_envs}: expected a positive integer")
+    if args.maps is not None and args.map_pool is not None:
+        raise ValueError("give --maps (episode k on map k mod M) or --map-pool (random draws), not both")
+    from marl_evo.commands.common import check_executor_arguments
+
+    check_executor_arguments(args)
+    _threads(args.threads)
+    end_on_collision = args.episode_end == "collision"
+    protocol = Protocol(episodes=args.episodes, maps=args.maps, seed=args.seed, end_on_collision=end_on_collision,
+                        num_envs=args.num_envs, map_pool=args.map_pool)
+    points = [EvalPoint(f"config{i}", c, args.policy, args.pedestrian_policy) for i, c in enumerate(configs)]
+    check_points(points)  # bad specs fail here, before any episode runs
+    t0 = time.perf_counter()
+    if args.trajectories:  # recorded in this process: trajectories do not travel through the chunk store
+        records = {}
+        for point in points:
+            seeds = list(range(args.seed, args.seed + args.episodes))
+            maps = None if args.maps is None else [k % args.maps for k in range(args.episodes)]
+            records[point.key] = run_seeds(
+                point.config, point.robot, seeds, map_indices=maps, pedestrian_policy=point.pedestrians,
+                num_envs=args.num_envs, map_pool=args.map_pool, end_on_collision=end_on_collision,
+                record_trajectories=True,
+            )
+        _save_trajectories(args.trajectories, points, records)
+    else:
+        records = run_plan(points, protocol, executor=args.executor, workers=args.workers, address=args.address,
+                           out_dir=args.out, progress=not args.no_progress and args.episodes * len(points) >= 500)
+    wall = time.perf_counter() - t0
+    runs = []
+    for point, path in zip(points, config_files):
+        recs = records[point.key]
+        runs.append({
+            "config_file": path,
+            "config": point.config.replace(end_on_collision=end_on_collision).to_dict(),
+            "summary": summarize(recs),
+            "episodes": [dict(r.to_dict(), success=r.success) for r in recs],
+        })
+    everything = [r for point in points for r in records[point.key]]
+    report = {
+        "policy": args.policy,
+        "pedestrian_policy": args.pedestrian_policy,
+        "seeds": [args.seed, args.seed + args.episodes - 1],
+        "maps": args.maps,
+        "map_pool": args.map_pool,
+        "end_on_collision": end_on_collision,
+        "wall_time_s": wall,
+    }
+    if len(runs) == 1:
+        report.update(config_file=runs[0]["config_file"], config=runs[0]["config"], summary=runs[0]["summary"],
+                      episodes=runs[0]["episodes"])
+    else:
+        report.update(summary=summarize(everything), runs=runs)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(_json_safe(report), fh, indent=1)
+    if args.markdown:
+        with open(args.markdown, "w", encoding="utf-8") as fh:
+            fh.write(_markdown(report, runs))
+    who = f"{args.policy}" + ("" if args.pedestrian_policy is None else f" among pedestrians driven by {args.pedestrian_policy}")
+    print(f"{who}: seeds {args.seed}..{args.seed + args.episodes - 1}, {len(runs)} config(s), {wall:.1f} s")
+    if len(runs) > 1:
+        for run in runs:
+            s = run["summary"]
+            print(f"  {run['config_file']}: success {100 * s['success']['rate']:.1f}%, "
+                  f"PerfScore {s['perfscore']['mean']:.3f}")
+        print("all configs:")
+    print(format_summary(report["summary"]))
+    for path in (args.json, args.markdown, args.trajectories):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+def _json_safe(x):
+    import math
+
+    if isinstance(x, float):
+        return None if math.isnan(x) else ("inf" if x == math.inf else x)
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def _markdown(report: dict, runs: list[dict]) -> str:
+    from marl_evo.evaluation.rollout import format_summary
+
+    lines = [f"# Evaluation of `{report['policy']}`", "",
+             f"Seeds {report['seeds'][0]}..{report['seeds'][1]}; pedestrians: {report['pedestrian_policy'] or 'the config mix'}; "
+             + ("episodes end at the first collision." if report["end_on_collision"] else "collisions counted, episodes go on."),
+             ""]
+    for run in runs:
+        lines += [f"## {run['config_file'] or 'built-in defaults'}", "", "```", format_summary(run["summary"]), "```", ""]
+    return "\n".join(lines)
+
+
+def _save_trajectories(path: str, points, records) -> None:
+    """One .npz: for config i and seed s, arrays ``c{i}_s{s}_positions`` [T+1, n, 2], ``_headings``,
+    ``_radius``, ``_goal`` and ``_walls``."""
+    import numpy as np
+
+    arrays = {}
+    for i, point in enumerate(points):
+        for r in records[point.key]:
+            t = r.trajectory
+            stem = f"c{i}_s{r.seed}"
+            arrays[f"{stem}_positions"] = t.positions
+            arrays[f"{stem}_headings"] = t.headings
+            arrays[f"{stem}_radius"] = t.radius
+            arrays[f"{stem}_goal"] = t.goal
+            arrays[f"{stem}_walls"] = t.walls
+    np.savez_compressed(path, **arrays)
+
+
+def _threads(n: int) -> None:
+    import torch
+
+    torch.set_num_threads(n)
+    try:
+        import numba
+
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    except Exception:
+        pass
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "evaluate",
+        help="evaluate a policy over seeded episodes (success, collisions, PerfScore, 95%% intervals)",
+        description="Run the policy over episodes with seeds SEED..SEED+N-1 (batched; the results do not "
+        "depend on --num-envs). Collisions are counted as events and do not end an episode. A policy is a "
+        "scripted controller name (straight, static, ...), ga3c-cadrl:PATH_PREFIX, or a run folder / .pt "
+        "checkpoint of `marl-evo train`.",
+    )
+    p.add_argument("--policy", required=True, help="the robot's policy spec")
+    p.add_argument("--config", default=None, action="append",
+                   help="EnvConfig TOML; repeat for several configs, each evaluated on the same seeds "
+                   "(default: the built-in defaults)")
+    p.add_argument("--episodes", type=int, default=100, help="number of episodes (default: 100)")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed (default: 0)")
+    p.add_argument("--json", default=None, help="write the full report (summary and every episode) here")
+    p.add_argument("--pedestrian-policy", default=None,
+                   help="drive every pedestrian with this policy spec, each walking to a goal of its own "
+                   "(default: the config's scripted walkers)")
+    p.add_argument("--num-envs", type=int, default=16, help="episodes run side by side (default: 16)")
+    p.add_argument("--map-pool", type=int, default=None, help="draw maps from this many cached maps "
+                   "(default: every episode its own map)")
+    p.add_argument("--threads", type=int, default=1, help="torch and numba threads (default: 1)")
+    p.add_argument("--maps", type=int, default=None,
+                   help="episode k runs on map k mod MAPS of its config (default: see --map-pool)")
+    p.add_argument("--episode-end", choices=("time", "collision"), default="time",
+                   help="time: count collisions and go on to the goal or the time limit (default); collision: "
+                   "end at the first collision, as training does")
+    p.add_argument("--markdown", default=None, help="write a Markdown summary here")
+    p.add_argument("--trajectories", default=None,
+                   help="record every agent's trajectory and write them to this .npz (runs in this process)")
+    p.add_argument("--out", default=None, help="keep finished chunks in this folder, so that a rerun resumes")
+    add_executor_arguments(p, workers=0)
+    p.set_defaults(func=cmd_evaluate)
+    return p

@@ -1,0 +1,222 @@
+"""Policy-vs-policy matrix: robot policies (rows) against pedestrian controllers (columns).
+
+Every cell evaluates one robot policy among pedestrians all driven by one controller: the scripted
+walkers ("static", "linear", "circle", "random_walk"), a reactive classical model ("social_force"),
+a learned policy (e.g. "ga3c-cadrl:PREFIX", each pedestrian walking to a goal of its own), or "mix":
+the config's own scripted mix. All cells share the config and the seeds (episode k: seed + k, map
+k mod M), collisions are counted as events and episodes go on to the goal or the time limit. Cells
+hold the full summary of `marl_evo.evaluation.rollout.summarize` (success, collisions, PerfScore and
+the rest, with 95% intervals). Pedestrians driven by a goal-seeking controller (a policy, the social
+force model) stop once they reach their goal, as every goal-driven agent does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marl_evo.config import EnvConfig, paper_ranges
+from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
+from marl_evo.evaluation.rollout import summarize
+
+__all__ = ["MIX", "MatrixResult", "label", "run_matrix", "write_report"]
+
+MIX = "mix"
+"""Column name for the config's own scripted pedestrian mix."""
+
+
+def label(spec: str | None) -> str:
+    """A short name for a policy spec (the checkpoint's folder or file name for paths)."""
+    if spec is None:
+        return MIX
+    if spec.startswith("ga3c-cadrl:"):
+        return "ga3c-cadrl"
+    if "/" in spec or spec.endswith(".pt"):
+        p = Path(spec)
+        return p.stem if p.suffix == ".pt" and p.stem != "policy" else p.parent.name if p.suffix else p.name
+    return spec
+
+
+@dataclass(frozen=True)
+class MatrixResult:
+    """Cells [robot][pedestrians] as summaries (see `summarize`)."""
+
+    robots: tuple[str, ...]
+    pedestrians: tuple[str | None, ...]
+    config: Mapping[str, Any]
+    protocol: Protocol
+    cells: tuple[tuple[Mapping[str, Any], ...], ...]
+
+    def cell(self, robot: str, pedestrians: str | None) -> Mapping[str, Any]:
+        return self.cells[self.robots.index(robot)][self.pedestrians.index(pedestrians)]
+
+    def table(self, metric: str, field: str = "rate") -> np.ndarray:
+        """[robots, pedestrians] array of one metric's field (e.g. ("success", "rate"), ("perfscore", "mean"))."""
+        return np.array([[float(c[metric][field]) for c in row] for row in self.cells])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "robots": list(self.robots),
+            "pedestrians": list(self.pedestrians),
+            "labels": {"robots": [label(r) for r in self.robots], "pedestrians": [label(p) for p in self.pedestrians]},
+            "config": _safe(dict(self.config)),
+            "protocol": self.protocol.to_dict(),
+            "cells": [[_safe(dict(c)) for c in row] for row in self.cells],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> MatrixResult:
+        config = dict(data["config"])
+        if config.get("convexity") == "inf":
+            config["convexity"] = math.inf
+        return cls(
+            robots=tuple(data["robots"]), pedestrians=tuple(data["pedestrians"]), config=config,
+            protocol=Protocol.from_dict(data["protocol"]),
+            cells=tuple(tuple(dict(c) for c in row) for row in data["cells"]),
+        )
+
+
+def _safe(x: Any) -> Any:
+    if isinstance(x, float):
+        return "inf" if x == math.inf else None if math.isnan(x) else x
+    if isinstance(x, Mapping):
+        return {k: _safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_safe(v) for v in x]
+    return x
+
+
+def _column(spec: str) -> str | None:
+    return None if spec == MIX else spec
+
+
+def run_matrix(
+    robots: Sequence[str],
+    pedestrians: Sequence[str],
+    config: EnvConfig | None = None,
+    protocol: Protocol | None = None,
+    *,
+    executor: str = "local",
+    workers: int | None = 0,
+    address: str | None = None,
+    out_dir: str | Path | None = None,
+    progress: bool = False,
+) -> MatrixResult:
+    """Evaluate every robot spec against every pedestrian spec ("mix": the config's scripted mix).
+    Bad specs raise ValueError before any episode runs."""
+    if not robots:
+        raise ValueError("matrix: no robot policies given")
+    if not pedestrians:
+        raise ValueError("matrix: no pedestrian controllers given")
+    config = paper_ranges().moderate() if config is None else config
+    protocol = Protocol(episodes=50, maps=50) if protocol is None else protocol
+    columns = [_column(p) for p in pedestrians]
+    points = [
+        EvalPoint(f"{i}:{j}", config, robot, ped)
+        for i, robot in enumerate(robots) for j, ped in enumerate(columns)
+    ]
+    check_points(points)
+    records = run_plan(points, protocol, executor=executor, workers=workers, address=address, out_dir=out_dir,
+                       progress=progress, desc="matrix")
+    cells = tuple(
+        tuple(summarize(records[f"{i}:{j}"]) for j in range(len(columns))) for i in range(len(robots))
+    )
+    return MatrixResult(tuple(robots), tuple(columns), config.to_dict(), protocol, cells)
+
+
+# ------------------------------------------------------------------------------------------ reports
+def to_markdown(result: MatrixResult) -> str:
+    p = result.protocol
+    rows = [label(r) for r in result.robots]
+    cols = [label(c) for c in result.pedestrians]
+    cfg = result.config
+    lines = [
+        "# Policy matrix: robot policies x pedestrian controllers",
+        "",
+        f"{p.episodes} episodes per cell (seeds {p.seed}..{p.seed + p.episodes - 1}, map k mod {p.maps}) on "
+        f"{cfg['map_family']} maps with room_number {cfg['room_number']}, {cfg['pedestrian_number']} pedestrians "
+        f"at {cfg['pedestrian_speed']} m/s; collisions counted as events, episodes go on to the goal or "
+        f"{cfg['time_limit']:g} s. Success = goal reached without any collision (95% Wilson interval); "
+        "means with 95% t intervals.",
+        "",
+    ]
+    robots_full = {label(r): r for r in result.robots}
+    if any(k != v for k, v in robots_full.items()):
+        lines += ["Robots: " + "; ".join(f"`{k}` = `{v}`" for k, v in robots_full.items()), ""]
+
+    def block(title: str, fmt) -> None:
+        lines.extend([f"## {title}", "", "| robot \\ pedestrians | " + " | ".join(cols) + " |",
+                      "| --- |" + " ---: |" * len(cols)])
+        for name, row in zip(rows, result.cells):
+            lines.append(f"| {name} | " + " | ".join(fmt(c) for c in row) + " |")
+        lines.append("")
+
+    def rate(metric):
+        return lambda c: f"{100 * c[metric]['rate']:.0f}% [{100 * c[metric]['low']:.0f}-{100 * c[metric]['high']:.0f}]"
+
+    def mean(metric, digits=2):
+        return lambda c: f"{c[metric]['mean']:.{digits}f} [{c[metric]['low']:.{digits}f}, {c[metric]['high']:.{digits}f}]"
+
+    block("Success (goal, no collision)", rate("success"))
+    block("Goal reached", rate("reached"))
+    block("Collisions per episode (walls + pedestrians)", mean("collisions_per_episode"))
+    block("Pedestrian collisions per episode", mean("pedestrian_collisions_per_episode"))
+    block("Wall collisions per episode", mean("wall_collisions_per_episode"))
+    block("PerfScore per episode", mean("perfscore"))
+    return "\n".join(lines)
+
+
+def plot(result: MatrixResult, path: str | Path) -> Path:
+    """Heat maps of success, collisions per episode and PerfScore, each cell annotated."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [label(r) for r in result.robots]
+    cols = [label(c) for c in result.pedestrians]
+    panels = [
+        ("success rate", result.table("success", "rate"), "RdYlGn", "{:.0%}"),
+        ("collisions / episode", result.table("collisions_per_episode", "mean"), "Reds", "{:.2f}"),
+        ("PerfScore / episode", result.table("perfscore", "mean"), "RdYlGn", "{:.2f}"),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(4.2 + 1.1 * len(cols) * 3, 1.2 + 0.55 * len(rows)), squeeze=False)
+    for ax, (title, data, cmap, fmt) in zip(axes[0], panels):
+        im = ax.imshow(data, cmap=cmap, aspect="auto")
+        ax.set_xticks(range(len(cols)))
+        ax.set_xticklabels(cols, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(len(rows)))
+        ax.set_yticklabels(rows, fontsize=8)
+        ax.set_title(title, fontsize=9)
+        lo, hi = np.nanmin(data), np.nanmax(data)
+        for i in range(data.shape[0]):
+            for j in range(data.shape[1]):
+                v = data[i, j]
+                shade = (v - lo) / (hi - lo) if hi > lo else 0.5
+                dark = shade > 0.75 if cmap == "Reds" else (shade < 0.2 or shade > 0.8)
+                ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize=7, color="white" if dark else "black")
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.suptitle("robot policy (rows) x pedestrian controller (columns)", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(result: MatrixResult, out_dir: str | Path, name: str = "matrix") -> dict[str, Path]:
+    """Write NAME.json, NAME.md and NAME.png into ``out_dir``; returns their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / f"{name}.json", "markdown": out / f"{name}.md", "png": out / f"{name}.png"}
+    paths["json"].write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+    paths["markdown"].write_text(to_markdown(result), encoding="utf-8")
+    plot(result, paths["png"])
+    return paths

@@ -1,0 +1,276 @@
+"""Policies by name: `load(spec)` gives a `RobotPolicy` that can drive the robot or any pedestrian.
+
+A spec is one of:
+
+* a registered scripted controller name (``"straight"``, ``"static"``, ``"linear"``, ...; see
+  `marl_evo.controllers.controller_names`);
+* ``"ga3c-cadrl:PREFIX"``: the published GA3C-CADRL network read from the TensorFlow checkpoint
+  ``PREFIX`` (``PREFIX.index`` + ``PREFIX.data-00000-of-00001``), acting greedily (the most probable of
+  its 11 actions, speed scaled by the agent's preferred speed), as published;
+* a path to a policy or checkpoint file (``.pt``) written by this project's training
+  (`marl_evo.training`), or to a run folder (its ``policy.pt``, else its newest ``model_*.pt``).
+
+Every policy maps observations [M, D] (numpy, of the kind it names in ``observation``) to actions
+[M, 2] = (speed [m/s], heading change [rad]), and ``as_controller()`` turns it into a `Controller`
+for `CrowdSimulation`. A bad spec (unknown name, missing file, corrupt checkpoint, an observation that
+does not fit the config) raises ValueError naming the spec and what is allowed, before any work.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from marl_evo.config import EnvConfig
+from marl_evo.controllers.base import Controller, controller_names, make_controller
+from marl_evo.controllers.policy import PolicyController
+from marl_evo.sensors.observation import observation_size
+
+__all__ = ["POLICY_FORMAT", "GA3CPolicy", "RobotPolicy", "ScriptedPolicy", "TorchPolicy", "load", "spec_help"]
+
+GA3C_PREFIX = "ga3c-cadrl:"
+POLICY_FORMAT = "marl-evo-policy"
+"""The ``format`` tag of the policy description stored in this project's checkpoints."""
+
+_NEEDS_ARGUMENTS = frozenset({"policy"})
+
+
+def spec_help() -> str:
+    """What a policy spec may be (for error messages and command-line help)."""
+    names = ", ".join(repr(n) for n in scripted_names())
+    return (
+        f"a scripted controller name ({names}), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
+        "TensorFlow checkpoint, e.g. ga3c-cadrl:shared/ga3c_cadrl/network_01900000), or the path of a run "
+        "folder or .pt checkpoint written by `marl-evo train`"
+    )
+
+
+def scripted_names() -> list[str]:
+    return sorted(n for n in controller_names() if n not in _NEEDS_ARGUMENTS)
+
+
+class RobotPolicy:
+    """Maps observations [M, D] of kind ``observation`` to actions [M, 2] (speed, heading change)."""
+
+    spec: str = ""
+    observation: str | None = None
+    """"full", "ga3c", or None for a scripted controller that reads the world state directly."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def as_controller(self) -> Controller:
+        """A controller that drives any agents of a `CrowdSimulation` with this policy."""
+        return PolicyController(self, self.observation or "full")
+
+    @property
+    def controller_key(self) -> str:
+        """The controller name to register this policy under in a simulation."""
+        return f"policy:{self.spec}"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.spec!r})"
+
+
+class ScriptedPolicy(RobotPolicy):
+    """A registered scripted controller (it reads its plan and the world state, not an observation)."""
+
+    def __init__(self, name: str) -> None:
+        self.spec = name
+        self.name = name
+        self.observation = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        raise TypeError(
+            f"scripted policy {self.name!r} acts from the world state, not from observations: "
+            "use as_controller() in a CrowdSimulation"
+        )
+
+    def as_controller(self) -> Controller:
+        return make_controller(self.name)
+
+    @property
+    def controller_key(self) -> str:
+        return self.name
+
+
+class GA3CPolicy(RobotPolicy):
+    """The published GA3C-CADRL network, greedy: the most probable action, speed x preferred speed."""
+
+    def __init__(self, spec: str, net: torch.nn.Module) -> None:
+        self.spec = spec
+        self.net = net.eval()
+        self.observation = "ga3c"
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from marl_evo.policies.rsl_models import decode_discrete
+
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        with torch.inference_mode():
+            index = self.net.act(x).numpy()
+        return decode_discrete(index, np.asarray(obs)[:, 3])
+
+
+class TorchPolicy(RobotPolicy):
+    """An actor trained by this project (rsl-rl model), deterministic (its mean / most probable action).
+
+    ``meta`` is the policy description stored with the weights: observation kind and size, action
+    kind ("continuous": normalised (speed, turn) in [-1, 1]^2; "discrete": GA3C action index), the
+    actor's class and arguments, the turn limit it was trained with.
+    """
+
+    def __init__(self, spec: str, actor: torch.nn.Module, meta: Mapping[str, Any]) -> None:
+        from marl_evo.policies.rsl_models import v_pref_from_observation
+
+        self.spec = spec
+        self.actor = actor.eval()
+        self.meta = dict(meta)
+        self.observation = str(meta["observation"])
+        self.actions = str(meta["actions"])
+        self.max_turn = float(meta["max_turn"])
+        self.group = str(meta.get("group", "policy"))
+        self._v_pref = lambda obs: v_pref_from_observation(obs, self.observation, int(meta.get("lidar_beams", 0)))
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from tensordict import TensorDict
+
+        from marl_evo.policies.rsl_models import decode_actions
+
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != int(self.meta["obs_dim"]):
+            raise ValueError(f"policy {self.spec!r} expects observations [M, {self.meta['obs_dim']}], got {obs.shape}")
+        x = torch.from_numpy(obs)
+        with torch.inference_mode():
+            raw = self.actor(TensorDict({self.group: x}, batch_size=[len(x)])).numpy()
+        return decode_actions(raw, self.actions, self._v_pref(obs), self.max_turn)
+
+
+# ---------------------------------------------------------------------------------------------- load
+def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
+    """The policy named by ``spec`` (see the module docstring). With ``config``, also check that the
+    policy's observation fits that config's sensors."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"policy spec {spec!r}: expected {spec_help()}")
+    spec = spec.strip()
+    if spec.startswith(GA3C_PREFIX):
+        return _load_ga3c(spec)
+    if spec in scripted_names():
+        return ScriptedPolicy(spec)
+    if spec in _NEEDS_ARGUMENTS:
+        raise ValueError(f"policy spec {spec!r} is a controller that needs a callable; expected {spec_help()}")
+    path = Path(spec).expanduser()
+    if path.exists() or _looks_like_path(spec):
+        policy = _load_torch(spec, path)
+        if config is not None:
+            _check_fits(policy, config)
+        return policy
+    raise ValueError(f"unknown policy spec {spec!r}: expected {spec_help()}")
+
+
+def _looks_like_path(spec: str) -> bool:
+    return "/" in spec or "\\" in spec or spec.endswith(".pt") or spec.startswith(".")
+
+
+def _load_ga3c(spec: str) -> GA3CPolicy:
+    from marl_evo.policies.ga3c_cadrl import GA3CCADRL
+
+    prefix = spec[len(GA3C_PREFIX) :]
+    if not prefix:
+        raise ValueError(f"policy spec {spec!r}: 'ga3c-cadrl:' needs a checkpoint prefix, e.g. ga3c-cadrl:DIR/network_01900000")
+    prefix = str(Path(prefix).expanduser())
+    missing = [p for p in (prefix + ".index", prefix + ".data-00000-of-00001") if not Path(p).is_file()]
+    if missing:
+        raise ValueError(
+            f"policy spec {spec!r}: checkpoint file(s) not found: {missing}; expected a TensorFlow checkpoint "
+            "prefix whose .index and .data-00000-of-00001 files exist"
+        )
+    try:
+        net = GA3CCADRL.from_tf_checkpoint(prefix)
+    except ValueError as exc:
+        raise ValueError(f"policy spec {spec!r}: not a readable GA3C-CADRL checkpoint: {exc}") from None
+    return GA3CPolicy(spec, net)
+
+
+def resolve_checkpoint(path: Path) -> Path:
+    """The file a run folder stands for (its policy.pt, else its newest model_*.pt), or the file itself."""
+    if path.is_dir():
+        if (path / "policy.pt").is_file():
+            return path / "policy.pt"
+        models = sorted(path.glob("model_*.pt"), key=_iteration_of)
+        if not models:
+            raise ValueError(f"run folder {str(path)!r} holds no policy.pt and no model_*.pt checkpoint")
+        return models[-1]
+    return path
+
+
+def _iteration_of(path: Path) -> int:
+    m = re.fullmatch(r"model_(\d+)\.pt", path.name)
+    return int(m.group(1)) if m else -1
+
+
+def read_policy_file(path: Path, spec: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(meta, actor state dict) from a policy file or a training checkpoint."""
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # corrupt, truncated, or not a torch file at all
+        raise ValueError(f"policy spec {spec!r}: {str(path)!r} is not a readable checkpoint: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"policy spec {spec!r}: {str(path)!r} does not hold a marl-evo policy")
+    meta = data.get("policy")
+    if meta is None and isinstance(data.get("infos"), dict):
+        meta = data["infos"].get("policy")
+    state = data.get("actor_state_dict")
+    if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT or not isinstance(state, dict):
+        raise ValueError(
+            f"policy spec {spec!r}: {str(path)!r} is a torch file but not a marl-evo policy (no policy "
+            "description or actor weights); expected a policy.pt or model_*.pt written by `marl-evo train`"
+        )
+    return meta, state
+
+
+def _load_torch(spec: str, path: Path) -> TorchPolicy:
+    if not path.exists():
+        raise ValueError(f"policy spec {spec!r}: no such file or folder; expected {spec_help()}")
+    file = resolve_checkpoint(path)
+    meta, state = read_policy_file(file, spec)
+    try:
+        actor = build_actor(meta)
+        actor.load_state_dict(state)
+    except Exception as exc:
+        raise ValueError(f"policy spec {spec!r}: the weights in {str(file)!r} do not fit their model: {exc}") from None
+    return TorchPolicy(spec, actor, meta)
+
+
+def build_actor(meta: Mapping[str, Any]) -> torch.nn.Module:
+    """An untrained actor of the class and arguments ``meta`` describes (weights loaded by the caller)."""
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    group = str(meta.get("group", "policy"))
+    obs = TensorDict({group: torch.zeros(1, int(meta["obs_dim"]))}, batch_size=[1])
+    cfg = dict(meta["actor"])
+    cfg.pop("checkpoint", None)  # the weights come from the state dict
+    cls, kwargs = resolve_class(cfg)
+    return cls(obs, {"actor": [group]}, "actor", int(meta["num_actions"]), **kwargs)
+
+
+def _check_fits(policy: RobotPolicy, config: EnvConfig) -> None:
+    if not isinstance(policy, TorchPolicy):
+        return
+    need = observation_size(policy.observation, config.lidar_beams, config.max_neighbours)
+    if need != int(policy.meta["obs_dim"]):
+        detail = ""
+        if policy.observation == "full":
+            detail = (
+                f" (trained with lidar_beams = {policy.meta.get('lidar_beams')}, max_neighbours = "
+                f"{policy.meta.get('max_neighbours')}; the config has {config.lidar_beams} and {config.max_neighbours})"
+            )
+        raise ValueError(
+            f"policy spec {policy.spec!r} reads '{policy.observation}' observations of size {policy.meta['obs_dim']}, "
+            f"but this config gives {need}{detail}"
+        )

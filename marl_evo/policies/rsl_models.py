@@ -1,0 +1,340 @@
+"""Models and distributions that plug into rsl-rl-lib (``class_name`` strings), and the action codes.
+
+rsl-rl builds its actor and critic from ``{"class_name": ..., **kwargs}`` tables; every class here is
+reachable as ``"marl_evo.policies.rsl_models:NAME"``:
+
+* `CategoricalDistribution`: an rsl-rl `Distribution` over the 11 GA3C-CADRL actions. The action is
+  one float per agent, the index (rsl-rl's action tensor is [B, 1]); the network outputs 11 logits.
+* `GA3CActor` / `GA3CCritic`: the GA3C-CADRL network (`marl_evo.policies.ga3c_cadrl.GA3CCADRL`) as
+  rsl-rl models on the "ga3c" observation, optionally starting from the published checkpoint, so PPO
+  fine-tunes it (the actor reads the policy head, the critic its own copy's value head).
+* `LidarModel`: a from-scratch model on the "full" observation: the lidar min-pooled into sectors,
+  the goal in polar form, the agent's own state and the neighbour slots, each scaled by fixed
+  constants, through an MLP. With a Gaussian distribution it gives continuous actions.
+
+Action codes (shared by `marl_evo.vec_env.CrowdVecEnv` and the policy registry):
+
+* "continuous": two floats per agent, each clipped to [-1, 1]: speed = v_pref * (a0 + 1) / 2,
+  heading change = max_turn * a1.
+* "discrete": one float, rounded to the nearest index into `GA3C_ACTIONS`: speed = fraction * v_pref,
+  heading change as listed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.modules import MLP
+from rsl_rl.modules.distribution import Distribution
+from tensordict import TensorDict
+from torch import Tensor, nn
+
+from marl_evo.policies.ga3c_cadrl import GA3C_ACTIONS, GA3C_OBS_SIZE, GA3CCADRL
+from marl_evo.sensors.observation import NEIGHBOUR_FEATURES, FullLayout
+
+__all__ = [
+    "ACTION_KINDS",
+    "CategoricalDistribution",
+    "GA3CActor",
+    "GA3CCritic",
+    "GA3CNetwork",
+    "LidarModel",
+    "LidarNetwork",
+    "decode_actions",
+    "decode_continuous",
+    "decode_discrete",
+    "num_actions",
+    "v_pref_from_observation",
+]
+
+ACTION_KINDS = ("continuous", "discrete")
+NUM_GA3C_ACTIONS = len(GA3C_ACTIONS)
+
+
+# ------------------------------------------------------------------------------------ action codes
+def num_actions(kind: str) -> int:
+    """rsl-rl's ``num_actions`` for an action kind."""
+    if kind == "continuous":
+        return 2
+    if kind == "discrete":
+        return 1
+    raise ValueError(f"unknown action kind {kind!r}; expected one of {ACTION_KINDS}")
+
+
+def decode_discrete(index: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+    """(speed, heading change) [M, 2] for GA3C action indices [M] (rounded, clipped to 0..10)."""
+    idx = np.clip(np.rint(np.asarray(index, dtype=np.float64)), 0, NUM_GA3C_ACTIONS - 1).astype(np.int64)
+    out = GA3C_ACTIONS[idx].copy()
+    out[:, 0] *= np.asarray(v_pref, dtype=np.float64)
+    return out
+
+
+def decode_continuous(raw: np.ndarray, v_pref: np.ndarray, max_turn: np.ndarray | float) -> np.ndarray:
+    """(speed, heading change) [M, 2] for normalised actions [M, 2] in [-1, 1]^2 (clipped)."""
+    a = np.clip(np.asarray(raw, dtype=np.float64), -1.0, 1.0)
+    speed = np.asarray(v_pref, dtype=np.float64) * 0.5 * (a[:, 0] + 1.0)
+    return np.stack([speed, np.asarray(max_turn, dtype=np.float64) * a[:, 1]], axis=1)
+
+
+def decode_actions(raw: np.ndarray, kind: str, v_pref: np.ndarray, max_turn: np.ndarray | float) -> np.ndarray:
+    """Raw policy outputs [M, num_actions(kind)] -> (speed [m/s], heading change [rad]) [M, 2]."""
+    raw = np.asarray(raw)
+    if kind == "discrete":
+        return decode_discrete(raw.reshape(len(raw), -1)[:, 0], v_pref)
+    if kind == "continuous":
+        return decode_continuous(raw, v_pref, max_turn)
+    raise ValueError(f"unknown action kind {kind!r}; expected one of {ACTION_KINDS}")
+
+
+def v_pref_from_observation(obs: np.ndarray, kind: str, lidar_beams: int) -> np.ndarray:
+    """The observing agents' preferred speeds, read from their own observations [M, D]."""
+    if kind == "ga3c":
+        return np.asarray(obs)[:, 3]
+    return np.asarray(obs)[:, lidar_beams + 3]  # self block: speed, preferred speed, radius
+
+
+# ---------------------------------------------------------------------------------- distribution
+class CategoricalDistribution(Distribution):
+    """A categorical distribution over ``num_categories`` actions for rsl-rl.
+
+    The model outputs logits [B, num_categories]; an action is the category index as a float, shaped
+    [B, 1] (``output_dim`` must be 1). ``params`` are the normalised log-probabilities, so rsl-rl's
+    adaptive learning-rate schedule gets an exact KL divergence.
+    """
+
+    def __init__(self, output_dim: int = 1, num_categories: int = NUM_GA3C_ACTIONS) -> None:
+        if output_dim != 1:
+            raise ValueError(f"CategoricalDistribution draws one index per agent: output_dim must be 1, got {output_dim}")
+        if num_categories < 2:
+            raise ValueError(f"CategoricalDistribution needs at least 2 categories, got {num_categories}")
+        super().__init__(output_dim)
+        self.num_categories = int(num_categories)
+        self._log_probs: Tensor | None = None
+        self.register_buffer("_index", torch.arange(self.num_categories, dtype=torch.float32), persistent=False)
+
+    def update(self, mlp_output: Tensor) -> None:
+        self._log_probs = torch.log_softmax(mlp_output, dim=-1)
+
+    def sample(self) -> Tensor:
+        probs = self._log_probs.exp()
+        return torch.multinomial(probs.reshape(-1, self.num_categories), 1).reshape(*probs.shape[:-1], 1).float()
+
+    def deterministic_output(self, mlp_output: Tensor) -> Tensor:
+        return mlp_output.argmax(dim=-1, keepdim=True).float()
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        return _ArgmaxOutput()
+
+    @property
+    def input_dim(self) -> int:
+        return self.num_categories
+
+    @property
+    def probs(self) -> Tensor:
+        return self._log_probs.exp()
+
+    @property
+    def mean(self) -> Tensor:
+        """The expected index [B, 1] (for logging)."""
+        return (self.probs * self._index).sum(-1, keepdim=True)
+
+    @property
+    def std(self) -> Tensor:
+        """The standard deviation of the index [B, 1] (what rsl-rl logs as the policy's spread)."""
+        mean = self.mean
+        var = (self.probs * (self._index - mean) ** 2).sum(-1, keepdim=True)
+        return var.clamp_min(0.0).sqrt()
+
+    @property
+    def entropy(self) -> Tensor:
+        return -(self.probs * self._log_probs).sum(-1)
+
+    @property
+    def params(self) -> tuple[Tensor, ...]:
+        return (self._log_probs,)
+
+    def log_prob(self, outputs: Tensor) -> Tensor:
+        index = outputs.reshape(*outputs.shape[:-1], 1).round().long().clamp(0, self.num_categories - 1)
+        return self._log_probs.gather(-1, index).squeeze(-1)
+
+    def kl_divergence(self, old_params: tuple[Tensor, ...], new_params: tuple[Tensor, ...]) -> Tensor:
+        (old,), (new,) = old_params, new_params
+        return (old.exp() * (old - new)).sum(-1)
+
+
+class _ArgmaxOutput(nn.Module):
+    def forward(self, mlp_output: Tensor) -> Tensor:
+        return mlp_output.argmax(dim=-1, keepdim=True).float()
+
+
+# ---------------------------------------------------------------------------------------- GA3C-CADRL
+class GA3CNetwork(nn.Module):
+    """GA3C-CADRL as an rsl-rl network (``network_cfg``): logits [B, 11] or value [B, 1].
+
+    ``checkpoint``: a TensorFlow checkpoint prefix to start from (the published weights), or None for
+    TensorFlow's default initialisation seeded by ``seed`` (None: the global torch generator).
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        output_dim: int,
+        checkpoint: str | None = None,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__()
+        if input_dim != GA3C_OBS_SIZE:
+            raise ValueError(f"GA3C-CADRL reads the 'ga3c' observation of size {GA3C_OBS_SIZE}, got {input_dim}")
+        if output_dim not in (1, NUM_GA3C_ACTIONS):
+            raise ValueError(f"GA3C-CADRL outputs 11 logits (actor) or one value (critic), not {output_dim}")
+        self.head = "value" if output_dim == 1 else "policy"
+        self.net = GA3CCADRL.from_tf_checkpoint(checkpoint) if checkpoint else GA3CCADRL.random_init(seed)
+
+    @property
+    def output_layer(self) -> nn.Linear:
+        return self.net.logits_v if self.head == "value" else self.net.logits_p
+
+    def forward(self, x: Tensor) -> Tensor:
+        logits, value = self.net(x)
+        return value[:, None] if self.head == "value" else logits
+
+
+class GA3CActor(MLPModel):
+    """The GA3C-CADRL policy as an rsl-rl actor with a categorical distribution over its 11 actions."""
+
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        checkpoint: str | None = None,
+        seed: int | None = None,
+        distribution_cfg: dict | None = None,
+    ) -> None:
+        super().__init__(
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            obs_normalization=False,  # the network normalises its input itself
+            network_cfg={"class_name": GA3CNetwork, "checkpoint": checkpoint, "seed": seed},
+            distribution_cfg=distribution_cfg or {"class_name": CategoricalDistribution},
+        )
+
+
+class GA3CCritic(MLPModel):
+    """The GA3C-CADRL value head (on its own copy of the network) as an rsl-rl critic."""
+
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        checkpoint: str | None = None,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            obs_normalization=False,
+            network_cfg={"class_name": GA3CNetwork, "checkpoint": checkpoint, "seed": seed},
+        )
+
+
+# ------------------------------------------------------------------------------------ from scratch
+class LidarNetwork(nn.Module):
+    """A small network on the "full" observation (see `marl_evo.sensors.observation.FullLayout`).
+
+    Features, all with fixed scales so that no running normalisation is needed: the lidar min-pooled
+    into ``lidar_bins`` sectors, divided by ``lidar_range``; the goal as (distance / 10, unit
+    vector); own speed / preferred speed, preferred speed, radius; each neighbour slot as position / 5,
+    relative velocity / 2, radius, clearance / 5 and its mask. An MLP maps them to the output.
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        output_dim: int | Sequence[int],
+        lidar_beams: int = 360,
+        lidar_bins: int = 36,
+        lidar_range: float = 6.0,
+        hidden_dims: Sequence[int] = (256, 256),
+        activation: str = "elu",
+    ) -> None:
+        super().__init__()
+        rest = input_dim - lidar_beams - 5
+        if rest < 0 or rest % NEIGHBOUR_FEATURES:
+            raise ValueError(
+                f"observation size {input_dim} does not fit a 'full' observation with {lidar_beams} lidar beams "
+                f"(expected {lidar_beams} + 5 + {NEIGHBOUR_FEATURES} x neighbours)"
+            )
+        if lidar_bins < 1 or lidar_beams % lidar_bins:
+            raise ValueError(f"lidar_bins = {lidar_bins} must divide lidar_beams = {lidar_beams}")
+        self.layout = FullLayout(lidar_beams, rest // NEIGHBOUR_FEATURES)
+        self.lidar_bins = int(lidar_bins)
+        self.lidar_range = float(lidar_range)
+        scale = torch.tensor([1 / 5, 1 / 5, 1 / 2, 1 / 2, 1.0, 1 / 5, 1.0])
+        self.register_buffer("neighbour_scale", scale)
+        features = self.lidar_bins + 3 + 3 + NEIGHBOUR_FEATURES * self.layout.max_neighbours
+        self.mlp = MLP(features, output_dim, list(hidden_dims), activation)
+
+    @property
+    def output_layer(self) -> nn.Linear:
+        return self.mlp.output_layer
+
+    def features(self, x: Tensor) -> Tensor:
+        lay = self.layout
+        b = x.shape[0]
+        lidar = x[:, lay.lidar].reshape(b, self.lidar_bins, -1).amin(-1) / self.lidar_range
+        goal = x[:, lay.goal]
+        dist = goal.norm(dim=-1, keepdim=True)
+        unit = goal / dist.clamp_min(1e-6)
+        own = x[:, lay.self_state]
+        v_pref = own[:, 1:2]
+        own = torch.cat([own[:, :1] / v_pref.clamp_min(1e-6), v_pref, own[:, 2:3]], dim=-1)
+        neigh = x[:, lay.neighbours].reshape(b, -1, NEIGHBOUR_FEATURES) * self.neighbour_scale
+        return torch.cat([lidar, (dist / 10.0).clamp(max=3.0), unit, own, neigh.reshape(b, -1)], dim=-1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.mlp(self.features(x))
+
+
+class LidarModel(MLPModel):
+    """`LidarNetwork` as an rsl-rl model: an actor (give ``distribution_cfg``, e.g. a Gaussian) or a critic."""
+
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        lidar_beams: int = 360,
+        lidar_bins: int = 36,
+        lidar_range: float = 6.0,
+        hidden_dims: Sequence[int] = (256, 256),
+        activation: str = "elu",
+        distribution_cfg: dict | None = None,
+    ) -> None:
+        super().__init__(
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            obs_normalization=False,
+            network_cfg={
+                "class_name": LidarNetwork,
+                "lidar_beams": lidar_beams,
+                "lidar_bins": lidar_bins,
+                "lidar_range": lidar_range,
+                "hidden_dims": list(hidden_dims),
+                "activation": activation,
+            },
+            distribution_cfg=distribution_cfg,
+        )

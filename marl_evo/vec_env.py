@@ -1,0 +1,300 @@
+"""`CrowdVecEnv`: the batched simulation as an rsl-rl `VecEnv` (one shared policy, many learning agents).
+
+rsl-rl is single-agent, so the learning agents of every environment are flattened into its batch:
+``num_envs`` = E (the robot alone in each of E environments) or E x (1 + P) (the robot and its P
+pedestrians share the policy; the pedestrians then take actions from the caller and walk to goals
+of their own). Row k of every tensor is agent ``k % (1 + P)`` of environment ``k // (1 + P)``
+(robot first), and agents never leave the batch:
+
+* the whole environment resets (a new episode, a fresh seed) when its robot's episode ends: at its
+  goal, at a collision when ``end_on_collision``, or at the time limit; the robot and every learning
+  pedestrian of that environment are reported done on that step (a time-out for those that did not
+  terminate themselves);
+* a learning pedestrian that reaches its goal (or collides, when ``end_on_collision``) is reported
+  done (terminated) and gets a new goal at once, drawn 8-10 m away like its first; it keeps walking.
+
+Observations come back as a `TensorDict` with two groups, ``"policy"`` and ``"critic"`` (the same
+observation of kind "full" or "ga3c", float32). Rewards are the per-step PerfScore plus the configured
+progress shaping (`marl_evo.reward`), float32 of shape (num_envs,). Actions are "continuous" (two
+floats in [-1, 1]: speed = v_pref (a0 + 1) / 2, heading change = max_turn a1) or "discrete" (one
+float, an index into `GA3C_ACTIONS`, speed scaled by the agent's preferred speed); see
+`marl_evo.policies.rsl_models`.
+
+``extras["time_outs"]`` marks truncations; ``extras["log"]`` holds, for the robot episodes that ended
+in that step, one value per episode (the logger averages them over an iteration): success (goal
+reached with no collision event), collision (any event), timeout, length [steps], PerfScore and its
+terms. Episode seeds come from one root ``seed`` (a numpy Generator drawing seeds >= 2**31, so that
+they never coincide with evaluation seeds 0, 1, ...), so a run is reproducible; `get_state` and
+`set_state` capture everything needed to continue a run exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from marl_evo.config import EnvConfig
+from marl_evo.policies.rsl_models import ACTION_KINDS, decode_actions, num_actions
+from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.simulation import EXTERNAL, CrowdSimulation
+from marl_evo.world.state import ROBOT
+
+__all__ = ["LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
+
+TRAINING_SEED_BASE = 2**31
+"""Training episode seeds lie in [2**31, 2**62): evaluation seeds below 2**31 are never trained on."""
+
+LOG_KEYS = (
+    "Episode/success",
+    "Episode/collision",
+    "Episode/timeout",
+    "Episode/length",
+    "Episode/perfscore",
+    "Episode/term_goal",
+    "Episode/term_wall",
+    "Episode/term_pedestrian",
+    "Episode/term_progress",
+)
+
+_MAP_CACHE_LIMIT = 48
+
+
+class CrowdVecEnv(VecEnv):
+    """E crowd-navigation environments as one rsl-rl VecEnv.
+
+    Args:
+        config: one config for every environment, or one per environment (a curriculum may mix them;
+            with ``learn_pedestrians`` all must have the same ``pedestrian_number``).
+        num_envs: number of simulated environments E (with a single config).
+        seed: root of the episode seed stream.
+        observation: "full" or "ga3c".
+        actions: "continuous" or "discrete".
+        learn_pedestrians: the pedestrians are learning agents too (sharing the policy).
+        map_pool: draw maps from this many cached maps per config (None: a new map every episode).
+        device: where the returned tensors live (the simulation runs on the CPU).
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig | Sequence[EnvConfig],
+        num_envs: int | None = None,
+        *,
+        seed: int = 0,
+        observation: str = "full",
+        actions: str = "continuous",
+        learn_pedestrians: bool = False,
+        map_pool: int | None = 64,
+        device: str = "cpu",
+    ) -> None:
+        if observation not in OBSERVATION_KINDS:
+            raise ValueError(f"observation = {observation!r}: expected one of {OBSERVATION_KINDS}")
+        if actions not in ACTION_KINDS:
+            raise ValueError(f"actions = {actions!r}: expected one of {ACTION_KINDS}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed = {seed!r}: expected a non-negative integer")
+        configs = [config] * (num_envs or 1) if isinstance(config, EnvConfig) else list(config)
+        if num_envs is not None and len(configs) != num_envs:
+            raise ValueError(f"num_envs = {num_envs} but {len(configs)} configs were given")
+        if learn_pedestrians and len({c.pedestrian_number for c in configs}) > 1:
+            raise ValueError(
+                "learn_pedestrians needs the same pedestrian_number in every config (agents never leave the "
+                f"batch); got {sorted({c.pedestrian_number for c in configs})}"
+            )
+        self.observation = observation
+        self.actions = actions
+        self.learn_pedestrians = bool(learn_pedestrians)
+        self.seed = int(seed)
+        self.device = device
+        self.sim = CrowdSimulation(
+            configs,
+            robot_controller=EXTERNAL,
+            pedestrian_controller=EXTERNAL if learn_pedestrians else None,
+            map_pool=map_pool,
+        )
+        e = self.sim.num_envs
+        self.agents_per_env = 1 + (configs[0].pedestrian_number if learn_pedestrians else 0)
+        self.num_envs = e * self.agents_per_env
+        self.num_actions = num_actions(actions)
+        self.max_episode_length = max(c.max_steps for c in configs)
+        self.num_obs = self.sim.observation_size(observation)
+        self.cfg = {
+            "observation": observation,
+            "actions": actions,
+            "learn_pedestrians": self.learn_pedestrians,
+            "num_sim_envs": e,
+            "map_pool": map_pool,
+            "seed": self.seed,
+        }
+        self._env_index = np.repeat(np.arange(e), self.agents_per_env)
+        self._agent_index = np.tile(np.arange(self.agents_per_env), e)
+        self._seed_rng = np.random.default_rng(self.seed)
+        self.episode_seeds = np.zeros(e, np.int64)
+        self._respawns = np.zeros((e, self.agents_per_env), np.int64)
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
+        self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collisions")}
+        self.reset()
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def num_sim_envs(self) -> int:
+        return self.sim.num_envs
+
+    def _learner_mask(self) -> np.ndarray:
+        mask = np.zeros((self.sim.num_envs, self.sim.num_agents), bool)
+        mask[self._env_index, self._agent_index] = True
+        return mask
+
+    def _draw_seeds(self, n: int) -> list[int]:
+        return [int(s) for s in self._seed_rng.integers(TRAINING_SEED_BASE, 2**62, size=n)]
+
+    def _observe(self) -> TensorDict:
+        obs = self.sim.observe(self._learner_mask(), self.observation)
+        t = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).to(self.device)
+        self._obs = TensorDict({"policy": t, "critic": t}, batch_size=[self.num_envs], device=self.device)
+        return self._obs
+
+    def _reset_envs(self, envs: np.ndarray) -> None:
+        seeds = self._draw_seeds(len(envs))
+        self.sim.reset(seeds, envs)
+        self.episode_seeds[envs] = seeds
+        self._respawns[envs] = 0
+        for acc in self._acc.values():
+            acc[envs] = 0.0
+        rows = np.isin(self._env_index, envs)
+        self.episode_length_buf[torch.from_numpy(rows).to(self.device)] = 0
+        self._trim_map_caches(envs)
+
+    def _trim_map_caches(self, envs: np.ndarray) -> None:
+        # Stop-gap against unbounded growth of a map's per-clearance caches (one entry per pedestrian
+        # radius, drawn continuously): keep the robot's clearances, drop the rest past a limit.
+        for env in envs:
+            scenario = self.sim.scenarios[int(env)]
+            cache = getattr(getattr(scenario, "map", None), "_cache", None)
+            if not isinstance(cache, dict) or len(cache) <= _MAP_CACHE_LIMIT:
+                continue
+            r = self.sim.configs[int(env)].robot_radius
+            keep = {round(float(r), 9), round(float(r) + 0.1, 9), 0.0}
+            for key in list(cache):
+                if isinstance(key, tuple) and len(key) == 2 and isinstance(key[1], float) and key[1] not in keep:
+                    del cache[key]
+
+    def _respawn(self, env: int, agent: int) -> None:
+        """A new goal for a learning pedestrian that finished while its robot goes on."""
+        s = self.sim.state
+        self._respawns[env, agent] += 1
+        rng = np.random.default_rng([int(self.episode_seeds[env]), agent, int(self._respawns[env, agent])])
+        config = self.sim.configs[env]
+        world_map = self.sim.scenarios[env].map
+        here = s.pos[env, agent]
+        r = float(s.radius[env, agent])
+        try:
+            candidates = world_map.sample_free(rng, 16, r + 0.1)
+        except ValueError:
+            candidates = here[None].copy()
+        d = np.linalg.norm(candidates - here, axis=1)
+        ok = np.flatnonzero((d >= config.goal_distance_min) & (d <= config.goal_distance_max))
+        goal = candidates[ok[0]] if len(ok) else candidates[int(np.argmax(d))]
+        s.goal[env, agent] = goal
+        s.finished[env, agent] = False
+        self.sim.reached_ever[env, agent] = False
+        self.sim.prev_goal_distance[env, agent] = float(np.hypot(*(goal - here)))
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self) -> TensorDict:
+        """Start new episodes everywhere (fresh seeds from the stream)."""
+        self._reset_envs(np.arange(self.sim.num_envs))
+        return self._observe()
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        a = actions.detach().to("cpu", torch.float64).numpy().reshape(self.num_envs, -1)
+        if a.shape[1] != self.num_actions:
+            raise ValueError(f"actions have shape {tuple(actions.shape)}; expected ({self.num_envs}, {self.num_actions})")
+        if not np.isfinite(a).all():
+            raise ValueError("actions contain NaN or inf")
+        s = self.sim.state
+        e_idx, i_idx = self._env_index, self._agent_index
+        full = np.zeros((self.sim.num_envs, self.sim.num_agents, 2))
+        full[e_idx, i_idx] = decode_actions(a, self.actions, s.v_max[e_idx, i_idx], s.max_turn[e_idx, i_idx])
+        result = self.sim.step(full)
+        score = result.score
+        reward = score.reward[e_idx, i_idx]
+        terminated = result.terminated[e_idx, i_idx]
+        truncated = result.truncated[e_idx, i_idx]
+
+        for name in ("goal", "wall", "pedestrian", "progress"):
+            self._acc[name] += getattr(score, name)[:, ROBOT]
+        self._acc["collisions"] += result.wall_collision[:, ROBOT] | result.pedestrian_collision[:, ROBOT]
+        self.episode_length_buf += 1
+
+        ended = np.flatnonzero(result.done[:, ROBOT])
+        log: dict[str, torch.Tensor] = {}
+        if len(ended):
+            reached = self.sim.reached_ever[ended, ROBOT]
+            collided = self._acc["collisions"][ended] > 0
+            values = {
+                "Episode/success": reached & ~collided,
+                "Episode/collision": collided,
+                "Episode/timeout": result.truncated[ended, ROBOT],
+                "Episode/length": s.step_count[ended],
+                "Episode/perfscore": self._acc["goal"][ended] + self._acc["wall"][ended] + self._acc["pedestrian"][ended],
+                "Episode/term_goal": self._acc["goal"][ended],
+                "Episode/term_wall": self._acc["wall"][ended],
+                "Episode/term_pedestrian": self._acc["pedestrian"][ended],
+                "Episode/term_progress": self._acc["progress"][ended],
+            }
+            log = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in values.items()}
+        if self.learn_pedestrians:
+            respawn = np.flatnonzero(result.terminated[e_idx, i_idx] & (i_idx != ROBOT) & ~np.isin(e_idx, ended))
+            for k in respawn:
+                self._respawn(int(e_idx[k]), int(i_idx[k]))
+                self.episode_length_buf[int(k)] = 0
+        if len(ended):
+            self._reset_envs(ended)
+
+        obs = self._observe()
+        rewards = torch.from_numpy(reward.astype(np.float32)).to(self.device)
+        dones = torch.from_numpy(terminated | truncated).to(self.device)
+        time_outs = torch.from_numpy(truncated & ~terminated).to(self.device)
+        return obs, rewards, dones, {"time_outs": time_outs, "log": log}
+
+    # ------------------------------------------------------------------ exact resume
+    def get_state(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: world state, bookkeeping, seeds, the seed stream."""
+        sim = self.sim
+        world = {k: v.copy() for k, v in vars(sim.state).items() if isinstance(v, np.ndarray)}
+        book = {k: getattr(sim, k).copy() for k in ("has_goal", "prev_goal_distance", "in_wall_contact", "in_overlap", "reached_ever")}
+        return {
+            "world": world,
+            "sim": book,
+            "episode_seeds": self.episode_seeds.copy(),
+            "respawns": self._respawns.copy(),
+            "acc": {k: v.copy() for k, v in self._acc.items()},
+            "episode_length_buf": self.episode_length_buf.cpu().numpy().copy(),
+            "seed_rng": self._seed_rng.bit_generator.state,
+            "cfg": dict(self.cfg),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore `get_state` (of an environment built with the same arguments)."""
+        if state.get("cfg") != self.cfg:
+            raise ValueError(f"saved environment settings {state.get('cfg')} differ from this environment's {self.cfg}")
+        seeds = np.asarray(state["episode_seeds"], np.int64)
+        self.sim.reset(seeds.tolist())  # the same scenarios (maps, plans) as when the state was taken
+        for k, v in state["world"].items():
+            setattr(self.sim.state, k, np.asarray(v).copy())
+        for k, v in state["sim"].items():
+            setattr(self.sim, k, v.copy())
+        self.episode_seeds = seeds.copy()
+        self._respawns = np.asarray(state["respawns"]).copy()
+        self._acc = {k: np.asarray(v).copy() for k, v in state["acc"].items()}
+        self.episode_length_buf = torch.from_numpy(np.asarray(state["episode_length_buf"])).to(self.device)
+        self._seed_rng.bit_generator.state = state["seed_rng"]
+        self._observe()
