@@ -32,6 +32,7 @@ DESIGN_VARIABLES: tuple[str, ...] = (
 """The paper's seven design variables, in the paper's order."""
 
 INTEGER_VARIABLES = frozenset({"room_number", "pedestrian_number"})
+INITIAL_HEADINGS = ("random", "goal")
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ class EnvConfig:
 
     # --- fixed parameters ---
     map_family: str = "rooms"
-    """Registered map family: rooms, empty, forest, campus, irregular."""
+    """Registered map family: rooms, empty, open (no walls), forest, campus, irregular."""
     arena_size: float = 28.0
     """Side of the open arena [m]; rooms are laid out on a square of this side per four rooms (room
     sides grow with it: 4.4-7.5 m at room_size 0.5 and 5.8-10 m at room_size 1 for 28 m)."""
@@ -188,6 +189,8 @@ class EnvConfig:
     """Seconds between a random walker's new waypoint and speed."""
     random_walk_range: float = 3.0
     """Largest distance [m] to a random walker's next waypoint."""
+    initial_heading: str = "random"
+    """Where agents with goals point at the start: "random" or "goal" (as gym-collision-avoidance does)."""
     end_on_collision: bool = True
     """Training episodes end at a collision; evaluation suites set False and count events."""
     reward: PerfScoreConfig = field(default_factory=PerfScoreConfig)
@@ -203,6 +206,10 @@ class EnvConfig:
         if self.map_family not in map_family_names():
             raise ValueError(
                 f"EnvConfig.map_family = {self.map_family!r}: expected one of {sorted(map_family_names())}"
+            )
+        if self.initial_heading not in INITIAL_HEADINGS:
+            raise ValueError(
+                f"EnvConfig.initial_heading = {self.initial_heading!r}: expected one of {list(INITIAL_HEADINGS)}"
             )
         if not isinstance(self.end_on_collision, bool):
             raise ValueError(f"EnvConfig.end_on_collision = {self.end_on_collision!r}: expected true or false")

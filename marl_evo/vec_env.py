@@ -61,7 +61,6 @@ LOG_KEYS = (
     "Episode/term_progress",
 )
 
-_MAP_CACHE_LIMIT = 48
 
 
 class CrowdVecEnv(VecEnv):
@@ -167,21 +166,6 @@ class CrowdVecEnv(VecEnv):
             acc[envs] = 0.0
         rows = np.isin(self._env_index, envs)
         self.episode_length_buf[torch.from_numpy(rows).to(self.device)] = 0
-        self._trim_map_caches(envs)
-
-    def _trim_map_caches(self, envs: np.ndarray) -> None:
-        # Stop-gap against unbounded growth of a map's per-clearance caches (one entry per pedestrian
-        # radius, drawn continuously): keep the robot's clearances, drop the rest past a limit.
-        for env in envs:
-            scenario = self.sim.scenarios[int(env)]
-            cache = getattr(getattr(scenario, "map", None), "_cache", None)
-            if not isinstance(cache, dict) or len(cache) <= _MAP_CACHE_LIMIT:
-                continue
-            r = self.sim.configs[int(env)].robot_radius
-            keep = {round(float(r), 9), round(float(r) + 0.1, 9), 0.0}
-            for key in list(cache):
-                if isinstance(key, tuple) and len(key) == 2 and isinstance(key[1], float) and key[1] not in keep:
-                    del cache[key]
 
     def _respawn(self, env: int, agent: int) -> None:
         """A new goal for a learning pedestrian that finished while its robot goes on."""

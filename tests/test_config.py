@@ -78,6 +78,7 @@ def test_ranges_round_trip(tmp_path):
         ({"map_family": "moon"}, r"map_family = 'moon': expected one of \[.*'rooms'"),
         ({"pedestrian_radius_min": 0.6}, r"pedestrian_radius_min = 0.6 exceeds"),
         ({"end_on_collision": 1}, r"end_on_collision"),
+        ({"initial_heading": "north"}, r"initial_heading = 'north': expected one of \['random', 'goal'\]"),
     ],
 )
 def test_bad_values_name_field_value_and_allowed(changes, message):

@@ -120,3 +120,19 @@ def test_bad_input():
     bad[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="must be finite"):
         sim.step(bad)
+
+
+def test_initial_heading_goal_points_goal_seekers_at_their_goals():
+    cfg = EnvConfig(map_family="open", arena_size=12.0, pedestrian_number=3, lidar_beams=8,
+                    goal_distance_min=8.0, goal_distance_max=10.0, initial_heading="goal")
+    sim = CrowdSimulation(cfg, 4, pedestrian_controller="straight")
+    sim.reset([0, 1, 2, 3])
+    s = sim.state
+    gap = s.goal - s.pos
+    bearing = np.arctan2(gap[..., 1], gap[..., 0])
+    assert np.allclose(np.angle(np.exp(1j * (s.heading - bearing)))[s.present], 0.0, atol=1e-12)
+    assert s.n_walls.max() == 0  # the open plane has no walls
+    random = CrowdSimulation(cfg.replace(initial_heading="random"), 4)
+    random.reset([0, 1, 2, 3])
+    gap = random.state.goal[:, 0] - random.state.pos[:, 0]
+    assert not np.allclose(random.state.heading[:, 0], np.arctan2(gap[:, 1], gap[:, 0]))

@@ -38,6 +38,9 @@ _ARC_COS = math.cos(
 # ---------------------------------------------------------------------------------------------
 
 
+_PROPOSAL_STEP = 0.05
+"""Clearances of sampling proposals are rounded down to this step [m]."""
+
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Distances [n, K] from points [n, 2] to segments [K, 4] (x1, y1, x2, y2)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -162,6 +165,9 @@ class Map:
         polyline [P, 2] and its width [m]. Empty for the other families.
     margin:
         Width [m] of the occupied border around the free space inside ``bounds``.
+    walled:
+        False for an open plane without walls (the "open" family): ``free`` is then only the region
+        where starts, goals and paths are drawn, agents may walk beyond it, and ``walls`` is empty.
     """
 
     __slots__ = (
@@ -174,6 +180,7 @@ class Map:
         "_free",
         "_margin",
         "_rooms",
+        "_walled",
     )
 
     def __init__(
@@ -186,6 +193,7 @@ class Map:
         corridor_paths: tuple[np.ndarray, ...] | list[np.ndarray] = (),
         corridor_widths: tuple[float, ...] | list[float] = (),
         margin: float = 1.0,
+        walled: bool = True,
     ) -> None:
         if not isinstance(free, (Polygon, MultiPolygon)):
             raise ValueError(f"Map.free must be a Polygon or MultiPolygon, got {type(free).__name__}")  # noqa: TRY004
@@ -208,6 +216,7 @@ class Map:
         set_(self, "_corridor_paths", paths)
         set_(self, "_corridor_widths", tuple(float(w) for w in corridor_widths))
         set_(self, "_margin", float(margin))
+        set_(self, "_walled", bool(walled))
         x0, y0, x1, y1 = free.bounds
         set_(self, "_bounds", (x0 - margin, y0 - margin, x1 + margin, y1 + margin))
         set_(self, "_cache", {})
@@ -228,6 +237,7 @@ class Map:
             "corridor_paths": self._corridor_paths,
             "corridor_widths": self._corridor_widths,
             "margin": self._margin,
+            "walled": self._walled,
         }
         return (_rebuild_map, (self._free, self._family, kwargs))
 
@@ -275,6 +285,11 @@ class Map:
         return self._bounds
 
     @property
+    def walled(self) -> bool:
+        """False for an open plane: no walls, ``free`` is where things are drawn."""
+        return self._walled
+
+    @property
     def area(self) -> float:
         """Area of the free space [m^2]."""
         return float(self._free.area)
@@ -285,6 +300,9 @@ class Map:
     def walls(self) -> np.ndarray:
         """Wall segments [K, 4] (x1, y1, x2, y2): every boundary edge of ``free``, collinear edges merged."""
         walls = self._cache.get("walls")
+        if walls is None and not self._walled:
+            walls = _readonly(np.zeros((0, 4)))
+            self._cache["walls"] = walls
         if walls is None:
             edges = []
             for poly in _polygons(self._free):
@@ -301,7 +319,7 @@ class Map:
         obstacles = self._cache.get("obstacles")
         if obstacles is None:
             rest = box(*self._bounds).difference(self._free)
-            obstacles = tuple(p for p in _polygons(rest) if p.area > 0.0)
+            obstacles = tuple(p for p in _polygons(rest) if p.area > 0.0) if self._walled else ()
             self._cache["obstacles"] = obstacles
         return obstacles
 
@@ -311,6 +329,8 @@ class Map:
         """Exact distance [n] from each point [n, 2] to the nearest wall segment."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         walls = self.walls
+        if len(walls) == 0:
+            return np.full(len(p), np.inf)
         out = np.empty(len(p))
         for sl in _chunks(len(p), len(walls)):
             out[sl] = point_segment_distance(p[sl], walls).min(axis=1)
@@ -498,13 +518,16 @@ class Map:
             return np.zeros((0, 2))
         g = self._grid()
         res = g["res"]
-        key = ("proposal_cells", round(float(clearance), 9))
+        # proposals for the clearance rounded down to a 5 cm step: a superset of the exact region (the
+        # exact check below keeps the sampling exact), and a bounded cache for continuous clearances
+        coarse = math.floor(round(float(clearance) / _PROPOSAL_STEP, 6)) * _PROPOSAL_STEP
+        key = ("proposal_cells", round(coarse, 9))
         cells = self._cache.get(key)
         if cells is None:
             # every point with the clearance lies in a cell whose centre is within half a cell
             # diagonal of the eroded region: propose from those cells
             slack = 0.5 * math.sqrt(2.0) * res + 0.01
-            reach = self._free.buffer(slack - clearance, quad_segs=_ARC_SEGMENTS)
+            reach = self._free.buffer(slack - coarse, quad_segs=_ARC_SEGMENTS)
             cells = np.argwhere(self._rasterise_geometry(reach, res))
             x0, y0 = g["origin"]
             cells = _readonly(np.stack([x0 + cells[:, 1] * res, y0 + cells[:, 0] * res], axis=1))

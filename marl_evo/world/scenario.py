@@ -113,10 +113,11 @@ def build_scenario(
     robot_rng, rng = gens["robot"], gens["pedestrians"]
 
     start, goal = draw_start_goal(world_map, config, robot_rng)
+    heading = float(robot_rng.uniform(-np.pi, np.pi))
     robot = AgentSpec(
         controller="external",
         position=start,
-        heading=float(robot_rng.uniform(-np.pi, np.pi)),
+        heading=_toward(start, goal) if config.initial_heading == "goal" else heading,
         radius=config.robot_radius,
         v_max=config.robot_speed,
         max_turn=config.robot_max_turn,
@@ -151,6 +152,8 @@ def build_scenario(
         scripted = name in SCRIPTED_WALKERS
         if not scripted:  # a policy or a classical model: a goal of its own, drawn like the robot's
             starts[i], goals[i] = draw_start_goal(world_map, config, rng)
+            if config.initial_heading == "goal":
+                headings[i] = _toward(starts[i], goals[i])
         agents.append(
             AgentSpec(
                 controller=name,
@@ -164,6 +167,10 @@ def build_scenario(
             )
         )
     return Scenario(config, seed, world_map, tuple(agents), episode_key(seed))
+
+
+def _toward(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.arctan2(b[1] - a[1], b[0] - a[0]))
 
 
 SCRIPTED_WALKERS = frozenset({"static", "linear", "circle", "random_walk"})

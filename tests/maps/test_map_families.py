@@ -11,7 +11,10 @@ from marl_evo.config import EnvConfig
 from marl_evo.maps import generate_map, map_family_names
 
 
-@pytest.mark.parametrize("family", sorted(map_family_names()))
+WALLED = sorted(set(map_family_names()) - {"open"})
+
+
+@pytest.mark.parametrize("family", WALLED)
 def test_family_common_checks(family, check):
     for seed in range(4):
         cfg = EnvConfig(map_family=family, room_number=4)
@@ -28,6 +31,17 @@ def test_family_common_checks(family, check):
         assert math.isfinite(length) and length > 5.0
         path = m.shortest_path(start, goal, 0.6)
         assert path is not None and m.segment_is_free(path[:-1], path[1:], 0.6 * 0.999).all()
+
+
+def test_open_plane_has_no_walls():
+    cfg = EnvConfig(map_family="open", arena_size=12.0)
+    m = generate_map(cfg, 0)
+    assert m.family == "open" and not m.walled
+    assert m.walls.shape == (0, 4) and m.obstacles == ()
+    pts = m.sample_free(np.random.default_rng(0), 200, 0.6)
+    assert ((pts >= 0.0) & (pts <= 12.0)).all()  # drawn in the square
+    assert np.isinf(m.distance_to_walls(np.array([[100.0, 100.0]]))).all()
+    assert m.is_connected(0.6)
 
 
 @pytest.mark.parametrize("family", ["forest", "campus", "irregular"])

@@ -1,4 +1,4 @@
-"""Open-area map families for the experiments: "empty", "forest", "campus" and "irregular".
+"""Open-area map families for the experiments: "empty", "open", "forest", "campus" and "irregular".
 
 Each is a square of side ``arena_size`` with obstacles scattered inside it (none for "empty").
 Obstacles keep `passage_gap` (1.5 m for the default robot) from the sides and from each other's
@@ -6,6 +6,7 @@ circumscribed discs, so the free space stays connected for the robot with margin
 checked on its clearance grid as well, and retried with the same generator if the check fails.
 
 - empty: nothing inside (the dynamic experiment's open room).
+- open: no walls at all; the square only bounds where starts, goals and paths are drawn.
 - forest: small posts, regular 4- to 6-gons 0.3-0.6 m across, about one per 12 m^2.
 - campus: rectangular buildings 1.5-4 m a side (most axis-aligned, some turned) and posts.
 - irregular: irregular obstacles 2-5 m across: star-shaped polygons with random radii and random
@@ -95,6 +96,14 @@ def build_empty(config: EnvConfig, rng: np.random.Generator) -> Map:
     """One open square of side ``arena_size``."""
     a = config.arena_size
     return Map(box(0.0, 0.0, a, a), "empty")
+
+
+@register_map_family("open")
+def build_open(config: EnvConfig, rng: np.random.Generator) -> Map:
+    """An open plane without walls; starts, goals and paths are drawn in a square of side
+    ``arena_size`` (the setting of GA3C-CADRL's home simulator, gym-collision-avoidance)."""
+    a = config.arena_size
+    return Map(box(0.0, 0.0, a, a), "open", walled=False)
 
 
 @register_map_family("forest")
