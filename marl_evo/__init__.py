@@ -6,10 +6,10 @@ The main entry points: `EnvConfig` and `paper_ranges` (configs), `generate_map` 
 """
 
 from marl_evo.config import DESIGN_VARIABLES, EnvConfig, PerfScoreConfig, VariableRanges, paper_ranges
-from marl_evo.maps import Map, generate_map
-from marl_evo.simulation import CrowdSimulation
 from marl_evo.crowd_env import CrowdNavParallelEnv, env, parallel_env
 from marl_evo.gym_env import register as _register_gymnasium
+from marl_evo.maps import Map, generate_map
+from marl_evo.simulation import CrowdSimulation
 
 __version__ = "0.1.0"
 

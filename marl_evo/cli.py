@@ -76,6 +76,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from marl_evo.bench import format_table, run
 
     sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
+    if args.threads is not None:
+        import numba
+        import torch
+
+        numba.set_num_threads(args.threads)
+        torch.set_num_threads(args.threads)
     rows = run(sections, quick=args.quick)
     print(format_table(rows))
     return 0
@@ -131,7 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Measure on this machine: maps per second, lidar and clearance kernels, "
                        "PettingZoo and batched env-steps per second. Prints a Markdown table.")
     p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
-    p.add_argument("--only", default=None, help="comma-separated sections: maps, geometry, simulation")
+    p.add_argument("--only", default=None,
+                   help="comma-separated sections: maps, geometry, simulation, learning, evaluation")
+    p.add_argument("--threads", type=int, default=None,
+                   help="numba and torch threads (default: all cores; 1 is steadier on a busy machine)")
     p.set_defaults(func=cmd_bench)
 
     for name in COMMAND_MODULES:

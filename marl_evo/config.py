@@ -13,10 +13,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import tomli_w
 
@@ -409,7 +410,7 @@ class VariableRanges:
             else:
                 try:
                     ranges.append(VariableRange(name, spec["easiest"], spec["hardest"]))
-                except KeyError as exc:
+                except KeyError:
                     raise ValueError(f"{source}: ranges.{name} needs 'easiest' and 'hardest' (or 'levels')") from None
         return cls(tuple(ranges), base)
 

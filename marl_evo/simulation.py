@@ -11,8 +11,8 @@ agent is driven inside the simulation by its controller (scripted walkers, polic
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 

@@ -9,7 +9,8 @@ controllers read their plan and the world state directly (``observation = None``
 
 from __future__ import annotations
 
-from typing import Callable, ClassVar
+from collections.abc import Callable
+from typing import ClassVar
 
 import numpy as np
 
@@ -68,9 +69,9 @@ def make_controller(name: str, **kwargs) -> Controller:
 
 
 def _load_builtin() -> None:
-    import marl_evo.controllers.scripted  # noqa: F401
-    import marl_evo.controllers.policy  # noqa: F401
     import marl_evo.controllers.classical  # noqa: F401
+    import marl_evo.controllers.policy  # noqa: F401
+    import marl_evo.controllers.scripted  # noqa: F401
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

@@ -10,7 +10,6 @@ import pytest
 from marl_evo.config import EnvConfig
 from marl_evo.maps import generate_map, map_family_names
 
-
 WALLED = sorted(set(map_family_names()) - {"open"})
 
 
