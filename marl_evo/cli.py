@@ -76,11 +76,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from marl_evo.bench import format_table, run
 
     sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
-    if args.threads is not None:
+    if args.threads > 0:
         import numba
         import torch
 
-        numba.set_num_threads(args.threads)
+        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
         torch.set_num_threads(args.threads)
     rows = run(sections, quick=args.quick)
     print(format_table(rows))
@@ -139,8 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
     p.add_argument("--only", default=None,
                    help="comma-separated sections: maps, geometry, simulation, learning, evaluation")
-    p.add_argument("--threads", type=int, default=None,
-                   help="numba and torch threads (default: all cores; 1 is steadier on a busy machine)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="numba and torch threads (default: 1, which is faster on a busy 2-core machine; "
+                   "0 leaves the libraries' defaults)")
     p.set_defaults(func=cmd_bench)
 
     for name in COMMAND_MODULES:
