@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import importlib
 import time
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 SECTIONS: dict[str, str] = {
     "maps": "marl_evo.bench.maps",
     "geometry": "marl_evo.bench.geometry",
     "simulation": "marl_evo.bench.simulation",
+    "learning": "marl_evo.bench.learning",
+    "evaluation": "marl_evo.bench.evaluation",
 }
 
 Row = tuple[str, float, str]

@@ -12,20 +12,26 @@ import argparse
 import time
 from pathlib import Path
 
-from marl_evo.commands.common import add_executor_arguments, check_executor_arguments, find_ga3c, shipped_policies
+from marl_evo.commands.common import (
+    add_executor_arguments,
+    check_executor_arguments,
+    find_ga3c,
+    shipped_policies,
+)
 
 SIZES = {
-    "default": {"maps": 8, "episodes": 40, "sweep": 5, "matrix_episodes": 24},
+    "default": {"maps": 20, "episodes": 200, "sweep": 5, "matrix_episodes": 50},
     "quick": {"maps": 2, "episodes": 4, "sweep": 0, "matrix_episodes": 4},
 }
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from marl_evo.config import paper_ranges
-    from marl_evo.evaluation.matrix import run_matrix, write_report as write_matrix
-    from marl_evo.evaluation.plan import Protocol, check_points
-    from marl_evo.evaluation.plan import EvalPoint
-    from marl_evo.evaluation.sensitivity import run_sensitivity, to_markdown, write_report as write_sensitivity
+    from marl_evo.evaluation.matrix import run_matrix
+    from marl_evo.evaluation.matrix import write_report as write_matrix
+    from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points
+    from marl_evo.evaluation.sensitivity import run_sensitivity, to_markdown
+    from marl_evo.evaluation.sensitivity import write_report as write_sensitivity
 
     check_executor_arguments(args)
     size = SIZES["quick" if args.quick else "default"]
@@ -33,7 +39,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     shipped = [] if args.quick else shipped_policies()
     ranges = paper_ranges()
     moderate = ranges.moderate()
-    main = ga3c or (shipped[0] if shipped else "mpc")
+    main = ga3c or (shipped[0] if shipped else ("straight" if args.quick else "mpc"))
     robots = ["straight", "mpc", *([ga3c] if ga3c else []), *shipped]
     pedestrians = ["static", "linear", "circle", "random_walk", "social_force", *([ga3c] if ga3c else []), "mix"]
     check_points([EvalPoint(f"{i}", moderate, spec) for i, spec in enumerate(robots)])  # fail before any work

@@ -144,7 +144,7 @@ def _threads(n: int) -> None:
         import numba
 
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-    except Exception:
+    except ImportError:  # numba is a dependency; without it there is nothing to limit
         pass
 
 

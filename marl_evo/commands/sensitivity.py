@@ -12,7 +12,7 @@ from marl_evo.commands.common import add_executor_arguments, check_executor_argu
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from marl_evo.config import VariableRanges, paper_ranges
-    from marl_evo.evaluation.plan import Protocol
+    from marl_evo.evaluation.plan import Protocol, check_points
     from marl_evo.evaluation.sensitivity import (
         PROTOCOLS,
         run_sensitivity,
@@ -20,7 +20,6 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         to_markdown,
         write_report,
     )
-    from marl_evo.evaluation.plan import check_points
 
     size = dict(PROTOCOLS[args.protocol])
     if args.maps is not None:

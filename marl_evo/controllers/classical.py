@@ -83,8 +83,8 @@ def navigation_field(
         pts = np.concatenate([walls[:, :2], walls[:, 2:], goal[None]])
     lo = pts.min(axis=0) - 1.0
     hi = pts.max(axis=0) + 1.0
-    w = int(math.ceil((hi[0] - lo[0]) / resolution))
-    h = int(math.ceil((hi[1] - lo[1]) / resolution))
+    w = math.ceil((hi[0] - lo[0]) / resolution)
+    h = math.ceil((hi[1] - lo[1]) / resolution)
     xs = lo[0] + (np.arange(w) + 0.5) * resolution
     ys = lo[1] + (np.arange(h) + 0.5) * resolution
     cells = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(1, -1, 2)
@@ -122,7 +122,8 @@ class _FieldStore:
         self._dirty = True
 
     def invalidate(self, envs: np.ndarray) -> None:
-        for key in [k for k in self.fields if k[0] in set(int(e) for e in envs)]:
+        gone = {int(e) for e in envs}
+        for key in [k for k in self.fields if k[0] in gone]:
             del self.fields[key]
         self._dirty = True
 

@@ -139,11 +139,13 @@ def to_markdown(result: MatrixResult) -> str:
     lines = [
         "# Policy matrix: robot policies x pedestrian controllers",
         "",
-        f"{p.episodes} episodes per cell (seeds {p.seed}..{p.seed + p.episodes - 1}, map k mod {p.maps}) on "
-        f"{cfg['map_family']} maps with room_number {cfg['room_number']}, {cfg['pedestrian_number']} pedestrians "
-        f"at {cfg['pedestrian_speed']} m/s; collisions counted as events, episodes go on to the goal or "
-        f"{cfg['time_limit']:g} s. Success = goal reached without any collision (95% Wilson interval); "
-        "means with 95% t intervals.",
+        (
+            f"{p.episodes} episodes per cell (seeds {p.seed}..{p.seed + p.episodes - 1}, map k mod {p.maps}) on "
+            f"{cfg['map_family']} maps with room_number {cfg['room_number']}, {cfg['pedestrian_number']} "
+            f"pedestrians at {cfg['pedestrian_speed']} m/s; collisions counted as events, episodes go on to the "
+            f"goal or {cfg['time_limit']:g} s. Success = goal reached without any collision (95% Wilson "
+            "interval); means with 95% t intervals."
+        ),
         "",
     ]
     robots_full = {label(r): r for r in result.robots}
@@ -186,8 +188,8 @@ def plot(result: MatrixResult, path: str | Path) -> Path:
         ("collisions / episode", result.table("collisions_per_episode", "mean"), "Reds", "{:.2f}"),
         ("PerfScore / episode", result.table("perfscore", "mean"), "RdYlGn", "{:.2f}"),
     ]
-    fig, axes = plt.subplots(1, 3, figsize=(4.2 + 1.1 * len(cols) * 3, 1.2 + 0.55 * len(rows)), squeeze=False)
-    for ax, (title, data, cmap, fmt) in zip(axes[0], panels):
+    fig, axes = plt.subplots(3, 1, figsize=(2.5 + 1.0 * len(cols), 3 * (1.1 + 0.45 * len(rows))), squeeze=False)
+    for ax, (title, data, cmap, fmt) in zip(axes[:, 0], panels):
         im = ax.imshow(data, cmap=cmap, aspect="auto")
         ax.set_xticks(range(len(cols)))
         ax.set_xticklabels(cols, rotation=30, ha="right", fontsize=8)

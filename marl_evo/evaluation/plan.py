@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.config import EnvConfig
-from marl_evo.evaluation.rollout import EpisodeRecord, run_seeds
+from marl_evo.evaluation.rollout import EpisodeRecord, limit_threads, run_seeds
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
 from marl_evo.policies.registry import RobotPolicy, load
 
@@ -108,7 +108,7 @@ def check_points(points: Sequence[EvalPoint]) -> dict[str, RobotPolicy]:
     loaded: dict[str, RobotPolicy] = {}
     for p in points:
         if not isinstance(p.config, EnvConfig):
-            raise ValueError(f"point {p.key!r}: config must be an EnvConfig, got {type(p.config).__name__}")
+            raise TypeError(f"point {p.key!r}: config must be an EnvConfig, got {type(p.config).__name__}")
         for spec in (p.robot, p.pedestrians):
             if spec is None:
                 continue
@@ -151,7 +151,12 @@ def _policy(spec: str, lidar_beams: int, max_neighbours: int) -> RobotPolicy:
 
 
 def run_chunk(task: Mapping[str, Any]) -> dict[str, Any]:
-    """Run one chunk (in any process): its episodes' records as JSON-ready dicts, in the chunk's order."""
+    """Run one chunk (in any process): its episodes' records as JSON-ready dicts, in the chunk's order.
+
+    The process runs torch and numba on one thread each from here on (see `limit_threads`): parallelism
+    comes from processes, and numba's and torch's thread pools spinning against each other on a busy
+    machine made evaluation several times slower."""
+    limit_threads(1)
     config = EnvConfig.from_dict(task["config"])
     robot = _policy(task["robot"], config.lidar_beams, config.max_neighbours)
     peds = None

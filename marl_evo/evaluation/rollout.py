@@ -470,5 +470,5 @@ def limit_threads(n: int = 1) -> None:
         import numba
 
         numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
-    except Exception:  # pragma: no cover - numba missing or not configurable
+    except ImportError:  # pragma: no cover - numba is a dependency; without it there is nothing to limit
         pass

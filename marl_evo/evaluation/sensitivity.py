@@ -354,6 +354,12 @@ def _fmt(v: float, digits: int = 3) -> str:
     return f"{v:.{digits}f}"
 
 
+def _short(spec: str) -> str:
+    if spec.startswith("ga3c-cadrl:"):
+        return f"GA3C-CADRL ({Path(spec[len('ga3c-cadrl:'):]).name})"
+    return Path(spec).name if "/" in spec else spec
+
+
 def _value(v: float) -> str:
     return "inf" if math.isinf(v) else f"{v:g}"
 
@@ -368,10 +374,12 @@ def to_markdown(result: SensitivityResult, paper: bool | None = None) -> str:
     lines = [
         f"# Sensitivity ranking: `{result.policy}`",
         "",
-        f"{p.episodes} episodes per point on {p.maps if p.maps else 'own'} maps (episode k on map k mod M), "
-        f"seeds {p.seed}..{p.seed + p.episodes - 1} shared by every point; {ends}; pedestrians: "
-        f"{result.pedestrians or 'the config mix'}. PerfScore = mean episode PerfScore with its 95% t interval; "
-        "the difference's interval is paired by seed.",
+        (
+            f"{p.episodes} episodes per point on {p.maps if p.maps else 'own'} maps (episode k on map k mod M), "
+            f"seeds {p.seed}..{p.seed + p.episodes - 1} shared by every point; {ends}; pedestrians: "
+            f"{result.pedestrians or 'the config mix'}. PerfScore = mean episode PerfScore with its 95% t "
+            "interval; the difference's interval is paired by seed."
+        ),
         "",
     ]
     head = "| rank | variable | easiest | hardest | PerfScore at easiest | PerfScore at hardest | difference [95%] | \\|difference\\| |"
@@ -445,7 +453,9 @@ def plot(result: SensitivityResult, path: str | Path) -> Path:
     ax.set_title("|PerfScore(easiest) - PerfScore(hardest)|", fontsize=9)
     for extra in list(axes.flat)[n:]:
         extra.axis("off")
-    fig.suptitle(f"Sensitivity of {result.policy}", fontsize=10)
+    p = result.protocol
+    fig.suptitle(f"PerfScore of {_short(result.policy)} per design variable (others moderate; {p.episodes} episodes "
+                 f"on {p.maps} maps per point, 95% intervals)", fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

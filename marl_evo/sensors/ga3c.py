@@ -83,51 +83,60 @@ def ga3c_observation(
     out = np.zeros((E, N, GA3C_OBS_SIZE), dtype=np.float32)
     if E == 0 or N == 0:
         return out
+    # Only the observers' rows are computed (a robot-only batch costs one row per environment, not N);
+    # every quantity below is the [E, N] / [E, N, N] one restricted to those rows, element for element.
+    e_o, i_o = np.nonzero(observers)
+    m = len(e_o)
+    if m == 0:
+        return out
 
-    # Goal-aligned ego frame of every agent.
-    to_goal = goal - pos
+    # Goal-aligned ego frame of every observer.
+    own_pos = pos[e_o, i_o]  # [M, 2]
+    own_heading = heading[e_o, i_o]
+    own_radius = radius[e_o, i_o]
+    to_goal = goal[e_o, i_o] - own_pos
     dist_goal = np.hypot(to_goal[..., 0], to_goal[..., 1])
     at_goal = dist_goal <= _AT_GOAL
     along = np.where(
         at_goal[..., None],
-        np.stack([np.cos(heading), np.sin(heading)], -1),
+        np.stack([np.cos(own_heading), np.sin(own_heading)], -1),
         to_goal / np.where(at_goal, 1.0, dist_goal)[..., None],
     )
     across = np.stack([-along[..., 1], along[..., 0]], -1)
-    heading_ego = np.where(at_goal, 0.0, _wrap(heading - np.arctan2(along[..., 1], along[..., 0])))
+    heading_ego = np.where(at_goal, 0.0, _wrap(own_heading - np.arctan2(along[..., 1], along[..., 0])))
 
-    # Pairwise ranking quantities, [E, i (observer), j (other)].
-    dx = pos[:, None, :, 0] - pos[:, :, None, 0]
-    dy = pos[:, None, :, 1] - pos[:, :, None, 1]
+    # Pairwise ranking quantities, [M (observer), j (other agent of its environment)].
+    dx = pos[e_o, :, 0] - own_pos[:, 0, None]
+    dy = pos[e_o, :, 1] - own_pos[:, 1, None]
     centre = np.sqrt(dx * dx + dy * dy)
     p_across = dx * across[..., 0, None] + dy * across[..., 1, None]
-    valid = present[:, None, :] & observers[:, :, None] & ~np.eye(N, dtype=bool)[None] & (centre <= horizon)
-    surface = centre - radius[:, :, None] - radius[:, None, :]
+    valid = present[e_o] & (np.arange(N)[None, :] != i_o[:, None]) & (centre <= horizon)
+    surface = centre - own_radius[:, None] - radius[e_o]
 
     # Farthest first: descending rounded surface distance, then ascending p_across; invalid last.
     far_key = np.where(valid, -np.round(surface, 2), np.inf)
-    order = np.lexsort((p_across, far_key), axis=-1)  # [E, N, N]
+    order = np.lexsort((p_across, far_key), axis=-1)  # [M, N]
     # Keep the last (closest) k of each row's valid prefix.
     k = min(max_others, N)
     n_valid = valid.sum(-1)
     count = np.minimum(n_valid, k)
     slot = np.arange(k)
     rank = np.minimum((n_valid - count)[..., None] + slot, N - 1)
-    sel = np.take_along_axis(order, rank, -1)  # [E, N, k] index of the agent in each slot
+    sel = np.take_along_axis(order, rank, -1)  # [M, k] index of the agent in each slot
     filled = slot < count[..., None]
 
     # Features of the selected agents only, gathered by flat index into [E * N] per-agent arrays.
-    flat = np.arange(E)[:, None, None] * N + sel
+    flat = e_o[:, None] * N + sel
 
     def pick(a: np.ndarray) -> np.ndarray:
         return np.take(np.ascontiguousarray(a).ravel(), flat)
 
-    rx = pick(pos[..., 0]) - pos[..., 0, None]  # [E, N, k]
-    ry = pick(pos[..., 1]) - pos[..., 1, None]
+    rx = pick(pos[..., 0]) - own_pos[:, 0, None]  # [M, k]
+    ry = pick(pos[..., 1]) - own_pos[:, 1, None]
     vx, vy = pick(vel[..., 0]), pick(vel[..., 1])
     ax, ay = along[..., 0, None], along[..., 1, None]  # across = (-ay, ax)
-    r_i, r_j = radius[..., None], pick(radius)
-    others = np.empty((E, N, k, GA3C_OTHER_SIZE))
+    r_i, r_j = own_radius[..., None], pick(radius)
+    others = np.empty((m, k, GA3C_OTHER_SIZE))
     others[..., 0] = rx * ax + ry * ay
     others[..., 1] = ry * ax - rx * ay
     others[..., 2] = vx * ax + vy * ay
@@ -137,11 +146,12 @@ def ga3c_observation(
     others[..., 6] = np.sqrt(rx * rx + ry * ry) - r_i - r_j
     others[~filled] = 0.0
 
-    out[..., 0] = count
-    out[..., 1] = dist_goal
-    out[..., 2] = heading_ego
-    out[..., 3] = v_pref
-    out[..., 4] = radius
-    out[..., 5 : 5 + GA3C_OTHER_SIZE * k] = others.reshape(E, N, GA3C_OTHER_SIZE * k)
-    out[~observers] = 0.0
+    rows = np.zeros((m, GA3C_OBS_SIZE), dtype=np.float32)
+    rows[:, 0] = count
+    rows[:, 1] = dist_goal
+    rows[:, 2] = heading_ego
+    rows[:, 3] = v_pref[e_o, i_o]
+    rows[:, 4] = own_radius
+    rows[:, 5 : 5 + GA3C_OTHER_SIZE * k] = others.reshape(m, GA3C_OTHER_SIZE * k)
+    out[e_o, i_o] = rows
     return out

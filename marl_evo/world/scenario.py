@@ -213,15 +213,22 @@ def _pedestrian_starts(
     candidates = world_map.sample_free(rng, 4 * n + 8, clearance)
     used = np.zeros(len(candidates), bool)
     out = np.empty((n, 2))
-    placed: list[tuple[np.ndarray, float]] = list(taken)
+    # distance from every candidate to every placed disc, one column per disc as it is placed (the
+    # same numbers, and so the same picks, as testing each placed disc in turn, in O(n) numpy calls)
+    dist = np.empty((len(candidates), len(taken) + n))
+    placed_r = np.empty(len(taken) + n)
+    for k, (p, rp) in enumerate(taken):
+        dist[:, k] = np.hypot(*(candidates - p).T)
+        placed_r[k] = rp
+    k = len(taken)
     for i, r in enumerate(radii):
-        ok = ~used
-        for p, rp in placed:
-            ok &= np.hypot(*(candidates - p).T) >= r + rp + 0.3
+        ok = ~used & (dist[:, :k] >= r + placed_r[:k] + 0.3).all(axis=1)
         pick = int(np.flatnonzero(ok)[0]) if ok.any() else int(np.flatnonzero(~used)[0] if (~used).any() else 0)
         used[pick] = True
         out[i] = candidates[pick]
-        placed.append((out[i], float(r)))
+        dist[:, k] = np.hypot(*(candidates - out[i]).T)
+        placed_r[k] = float(r)
+        k += 1
     return out
 
 

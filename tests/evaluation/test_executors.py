@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import pytest
 from evaluation_helpers import die_once, square
@@ -77,17 +75,6 @@ def test_bad_arguments():
         run_chunks(square, TASKS, executor="dask")
     with pytest.raises(ValueError, match="workers"):
         run_chunks(square, TASKS, workers=-1)
-
-
-@pytest.fixture(scope="module")
-def ray_cluster():
-    ray = pytest.importorskip("ray", reason="Ray is not installed (optional extra: pip install 'marl-evo[ray]')")
-    here = Path(__file__).resolve().parent
-    path = os.pathsep.join([str(here), str(here.parents[1]), os.environ.get("PYTHONPATH", "")])
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"PYTHONPATH": path}})  # workers import the test helpers
-    yield ray
-    ray.shutdown()
 
 
 def test_ray_gives_the_same_results_and_survives_a_dead_worker(ray_cluster, tmp_path):

@@ -1,0 +1,96 @@
+"""Benchmark rows: evaluation throughput and the wall time of the paper's sensitivity protocol.
+
+Evaluated episodes per second for the published GA3C-CADRL (if its checkpoint is found; else for the
+"straight" controller) on the paper's training ranges: each episode draws its config's variables
+uniformly from the ranges' grid (a mix of easy and hard points, as the sensitivity protocol has),
+ends at the goal, the first collision (training-style episodes, the sensitivity default) or the
+150-step limit, and runs in batches of 128 environments on one process with one thread. The paper's
+full protocol, 7 variables x 2 points x 5000 episodes = 70,000 episodes, is extrapolated from the
+measured episodes, for one process and from a local pool of as many processes as this machine has
+CPUs running the 14 ranking points (start-up and warm-up included).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from marl_evo.config import DESIGN_VARIABLES, paper_ranges
+
+PAPER_EPISODES = 7 * 2 * 5000
+
+
+def _policy_spec() -> tuple[str, str]:
+    from marl_evo.commands.common import find_ga3c
+
+    ga3c = find_ga3c()
+    return (ga3c, "GA3C-CADRL") if ga3c else ("straight", "straight")
+
+
+def training_range_configs(n: int, seed: int = 0):
+    """n configs with every variable drawn from its training range's 5-point grid."""
+    ranges = paper_ranges()
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        values = {}
+        for name in DESIGN_VARIABLES:
+            grid = ranges[name].grid(5)
+            values[name] = grid[int(rng.integers(len(grid)))]
+        out.append(ranges.base.replace(**values))
+    return out
+
+
+def episodes_per_second(spec: str, episodes_per_config: int, configs: int, num_envs: int = 128,
+                        end_on_collision: bool = True) -> tuple[float, int]:
+    """(episodes/s, episodes measured) over ``configs`` configs drawn from the training ranges."""
+    from marl_evo.evaluation.plan import _policy
+    from marl_evo.evaluation.rollout import limit_threads, run_seeds
+
+    limit_threads(1)
+    cfgs = training_range_configs(configs)
+    policy = _policy(spec, cfgs[0].lidar_beams, cfgs[0].max_neighbours)
+    run_seeds(cfgs[0], policy, list(range(4)), num_envs=4, map_indices=[0, 1, 2, 3])  # warm-up
+    total = 0
+    t0 = time.perf_counter()
+    for i, cfg in enumerate(cfgs):
+        seeds = list(range(1000 * i, 1000 * i + episodes_per_config))
+        maps = [k % 50 for k in range(episodes_per_config)]
+        run_seeds(cfg, policy, seeds, map_indices=maps, num_envs=num_envs, end_on_collision=end_on_collision)
+        total += episodes_per_config
+    return total / (time.perf_counter() - t0), total
+
+
+def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[float, int]:
+    """(episodes/s, episodes) of the paper's 14 ranking points (7 variables x 2 ends, others moderate)
+    run by a local pool of ``workers`` processes (start-up and warm-up included)."""
+    from marl_evo.evaluation.plan import Protocol, run_plan
+    from marl_evo.evaluation.sensitivity import sensitivity_points
+
+    points, _ = sensitivity_points(spec, sweep=0)
+    points = [p for p in points if p.key != "moderate"]
+    protocol = Protocol(episodes=episodes, maps=max(1, episodes // 10), end_on_collision=True, chunk_episodes=256)
+    t0 = time.perf_counter()
+    run_plan(points[1:], protocol, workers=workers)
+    return len(points) * episodes / (time.perf_counter() - t0), len(points) * episodes
+
+
+def rows(quick: bool = False) -> list[tuple[str, float, str]]:
+    spec, name = _policy_spec()
+    per_config, configs = (128, 2) if quick else (256, 6)
+    eps, measured = episodes_per_second(spec, per_config, configs)
+    eps_time, _ = episodes_per_second(spec, per_config // 2, max(1, configs // 2), end_on_collision=False)
+    cpus = os.cpu_count() or 1
+    pool, pooled = pool_episodes_per_second(spec, 32 if quick else 256, cpus)
+    return [
+        (f"{name} evaluation, training ranges, episodes end at first collision (1 process)", eps, "episodes/s"),
+        (f"{name} evaluation, training ranges, episodes go on to the time limit (1 process)", eps_time, "episodes/s"),
+        (f"{name} evaluation, the 14 ranking points, local pool of {cpus} processes (start-up included)", pool,
+         "episodes/s"),
+        (f"paper protocol 7 x 2 x 5000 episodes, 1 process (extrapolated from {measured} measured episodes)",
+         PAPER_EPISODES / eps / 60, "min"),
+        (f"paper protocol 7 x 2 x 5000 episodes, pool of {cpus} (extrapolated from {pooled} measured episodes)",
+         PAPER_EPISODES / pool / 60, "min"),
+    ]
