@@ -104,8 +104,11 @@ def _init_worker() -> None:
     process), or at run time where they already are (a forked one)."""
     import sys
 
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
+    if "numba" not in sys.modules:
+        # numba reads this once; changing it after its threads started raises, so only before import
+        os.environ["NUMBA_NUM_THREADS"] = "1"
     if "torch" in sys.modules or "numba" in sys.modules:
         from marl_evo.evaluation.rollout import limit_threads
 
