@@ -77,11 +77,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
     if args.threads > 0:
-        import numba
-        import torch
+        from marl_evo.threads import limit_threads
 
-        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
-        torch.set_num_threads(args.threads)
+        limit_threads(args.threads)
     rows = run(sections, quick=args.quick)
     print(format_table(rows))
     return 0

@@ -19,7 +19,7 @@ fork from a fork server that has imported the package once, so they start in mil
 inherit torch's or numba's threads; "spawn" where there is no fork server); ``"ray"`` submits every chunk as a Ray task
 (``ray.init(address)``; a local cluster of ``workers`` CPUs when no address is given). Ray is an
 optional extra (``pip install "marl-evo[ray]"``), imported only when asked for. Each worker runs its
-chunks on one torch thread and one numba thread (`marl_evo.evaluation.rollout.limit_threads`).
+chunks on one torch thread and one numba thread (`marl_evo.threads.limit_threads`).
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def _init_worker() -> None:
         # numba reads this once; changing it after its threads started raises, so only before import
         os.environ["NUMBA_NUM_THREADS"] = "1"
     if "torch" in sys.modules or "numba" in sys.modules:
-        from marl_evo.evaluation.rollout import limit_threads
+        from marl_evo.threads import limit_threads
 
         limit_threads(1)
 

@@ -56,6 +56,7 @@ from marl_evo.config import EnvConfig, load_toml
 from marl_evo.policies.registry import POLICY_FORMAT
 from marl_evo.policies.rsl_models import ACTION_KINDS, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.threads import limit_threads
 
 __all__ = ["default_models", "load_training_config", "resolve_training_config", "train"]
 
@@ -384,14 +385,6 @@ class _Progress:
         print("  ".join(parts), file=self.stream, flush=True)
 
 
-def _set_threads(threads: int) -> None:
-    torch.set_num_threads(threads)
-    try:
-        import numba
-
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-    except Exception:  # numba missing or its thread pool already fixed: leave it
-        pass
 
 
 def build_env(config: Mapping[str, Any]):
@@ -458,7 +451,7 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     stored_path.write_text(tomli_w.dumps(resolved))
 
-    _set_threads(resolved["threads"])
+    limit_threads(resolved["threads"])
     torch.manual_seed(resolved["seed"])
     env = build_env(resolved)
     Runner = _make_runner_class()

@@ -7,6 +7,7 @@ import json
 import time
 
 from marl_evo.commands.common import add_executor_arguments
+from marl_evo.threads import limit_threads
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -27,7 +28,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_evo.commands.common import check_executor_arguments
 
     check_executor_arguments(args)
-    _threads(args.threads)
+    limit_threads(args.threads)
     end_on_collision = args.episode_end == "collision"
     protocol = Protocol(episodes=args.episodes, maps=args.maps, seed=args.seed, end_on_collision=end_on_collision,
                         num_envs=args.num_envs, map_pool=args.map_pool)
@@ -136,16 +137,6 @@ def _save_trajectories(path: str, points, records) -> None:
     np.savez_compressed(path, **arrays)
 
 
-def _threads(n: int) -> None:
-    import torch
-
-    torch.set_num_threads(n)
-    try:
-        import numba
-
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-    except ImportError:  # numba is a dependency; without it there is nothing to limit
-        pass
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

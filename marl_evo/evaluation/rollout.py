@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from marl_evo.config import EnvConfig
+from marl_evo.threads import limit_threads
 from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.state import ROBOT
@@ -455,20 +456,3 @@ def format_summary(summary: dict[str, Any]) -> str:
     )
 
 
-def limit_threads(n: int = 1) -> None:
-    """Run torch and numba kernels on ``n`` threads each.
-
-    Evaluation gets its parallelism from processes (`marl_evo.executors`), one thread each: with numba's
-    OpenMP pool at 2 threads next to torch, numba's idle workers spin after every parallel kernel and,
-    on a machine whose other core is busy, slowed the GA3C-CADRL forward pass about 100-fold (measured
-    here: 190 ms instead of 2 ms for 64 observations).
-    """
-    import torch
-
-    torch.set_num_threads(n)
-    try:
-        import numba
-
-        numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
-    except ImportError:  # pragma: no cover - numba is a dependency; without it there is nothing to limit
-        pass
