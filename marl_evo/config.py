@@ -339,6 +339,16 @@ class VariableRange:
     def moderate(self) -> float | int:
         return self.at(0.5)
 
+    def draw(self, rng: Any) -> float | int:
+        """A value drawn uniformly over the range (a level, an integer, or a number) from ``rng``."""
+        if self.levels is not None:
+            return self.levels[int(rng.integers(len(self.levels)))]
+        if self.integer:
+            lo, hi = sorted((int(self.easiest), int(self.hardest)))
+            return int(rng.integers(lo, hi + 1))
+        lo, hi = sorted((self.easiest, self.hardest))
+        return float(rng.uniform(lo, hi))
+
 
 @dataclass(frozen=True)
 class VariableRanges:
@@ -378,6 +388,10 @@ class VariableRanges:
 
     def grid(self, name: str, n: int) -> list[float | int]:
         return self[name].grid(n)
+
+    def sample(self, rng: Any, names: tuple[str, ...] = DESIGN_VARIABLES) -> EnvConfig:
+        """A config with the named variables drawn uniformly over their ranges (in order) from ``rng``."""
+        return self.base.replace(**{name: self[name].draw(rng) for name in names})
 
     def sweep(self, name: str, n: int, others: float = 0.5) -> list[EnvConfig]:
         """Configs with ``name`` on its n-point grid and every other variable at the fraction ``others``."""

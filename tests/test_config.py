@@ -121,3 +121,15 @@ def test_frozen():
         cfg.room_number = 3  # type: ignore[misc]
     with pytest.raises(ValueError, match="no field"):
         cfg.replace(rooms=3)
+
+
+def test_sample_draws_every_variable_in_its_range():
+    import numpy as np
+
+    r = paper_ranges()
+    rng = np.random.default_rng(0)
+    configs = [r.sample(rng) for _ in range(200)]
+    assert {c.convexity for c in configs} == {1.0, 2.0, 3.0, 4.0, math.inf}
+    assert {c.room_number for c in configs} == {0, 1, 2, 3, 4}
+    assert all(0.5 <= c.room_size <= 1.0 and 0.0 <= c.pedestrian_policy <= 0.8 for c in configs)
+    assert r.sample(np.random.default_rng(1)) == r.sample(np.random.default_rng(1))

@@ -26,18 +26,7 @@ def training_configs(count: int, seed: int = 0) -> list[EnvConfig]:
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(count):
-        changes = {}
-        for name in MAP_VARIABLES:
-            r = ranges[name]
-            if r.levels is not None:
-                changes[name] = r.levels[int(rng.integers(len(r.levels)))]
-            elif r.integer:
-                lo, hi = sorted((int(r.easiest), int(r.hardest)))
-                changes[name] = int(rng.integers(lo, hi + 1))
-            else:
-                lo, hi = sorted((r.easiest, r.hardest))
-                changes[name] = float(rng.uniform(lo, hi))
-        out.append(ranges.base.replace(**changes))
+        out.append(ranges.sample(rng, MAP_VARIABLES))
     return out
 
 

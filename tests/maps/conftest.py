@@ -64,18 +64,8 @@ def training_pairs(count: int, seed: int = 2024):
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(count):
-        changes = {}
-        for name in DESIGN_VARIABLES:
-            r = ranges[name]
-            if r.levels is not None:
-                changes[name] = r.levels[int(rng.integers(len(r.levels)))]
-            elif r.integer:
-                lo, hi = sorted((int(r.easiest), int(r.hardest)))
-                changes[name] = int(rng.integers(lo, hi + 1))
-            else:
-                lo, hi = sorted((r.easiest, r.hardest))
-                changes[name] = float(rng.uniform(lo, hi))
-        out.append((ranges.base.replace(**changes), int(rng.integers(1 << 31))))
+        config = ranges.sample(rng, DESIGN_VARIABLES)
+        out.append((config, int(rng.integers(1 << 31))))
     return out
 
 
