@@ -23,6 +23,7 @@ import numpy as np
 
 from marl_evo.config import EnvConfig, paper_ranges
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
+from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import summarize
 
 __all__ = ["MIX", "MatrixResult", "label", "run_matrix", "write_report"]
@@ -206,19 +207,10 @@ def plot(result: MatrixResult, path: str | Path) -> Path:
         fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     fig.suptitle("robot policy (rows) x pedestrian controller (columns)", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_report(result: MatrixResult, out_dir: str | Path, name: str = "matrix") -> dict[str, Path]:
     """Write NAME.json, NAME.md and NAME.png into ``out_dir``; returns their paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / f"{name}.json", "markdown": out / f"{name}.md", "png": out / f"{name}.png"}
-    paths["json"].write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
-    paths["markdown"].write_text(to_markdown(result), encoding="utf-8")
-    plot(result, paths["png"])
-    return paths
+    text = json.dumps(result.to_dict(), indent=1)
+    return write_report_files(out_dir, name, text, to_markdown(result), lambda png: plot(result, png))

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from marl_evo.config import EnvConfig
-from marl_evo.threads import limit_threads
 from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
+from marl_evo.threads import limit_threads
 from marl_evo.world.state import ROBOT
 
 __all__ = [

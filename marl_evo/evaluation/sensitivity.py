@@ -34,6 +34,7 @@ import numpy as np
 
 from marl_evo.config import DESIGN_VARIABLES, EnvConfig, VariableRanges, paper_ranges
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
+from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import EpisodeRecord, mean_interval, wilson_interval
 
 __all__ = [
@@ -457,19 +458,9 @@ def plot(result: SensitivityResult, path: str | Path) -> Path:
     fig.suptitle(f"PerfScore of {_short(result.policy)} per design variable (others moderate; {p.episodes} episodes "
                  f"on {p.maps} maps per point, 95% intervals)", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_report(result: SensitivityResult, out_dir: str | Path, name: str = "sensitivity") -> dict[str, Path]:
     """Write NAME.json, NAME.md and NAME.png into ``out_dir``; returns their paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / f"{name}.json", "markdown": out / f"{name}.md", "png": out / f"{name}.png"}
-    paths["json"].write_text(result.to_json() + "\n", encoding="utf-8")
-    paths["markdown"].write_text(to_markdown(result), encoding="utf-8")
-    plot(result, paths["png"])
-    return paths
+    return write_report_files(out_dir, name, result.to_json(), to_markdown(result), lambda png: plot(result, png))
