@@ -151,14 +151,17 @@ class _FieldStore:
         return np.array([self._index[(e, n)] for e, n in zip(e_idx.tolist(), n_idx.tolist())], dtype=np.int64)
 
     def lookup(self, slots: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Bilinear field values at ``points`` [M, ..., 2] for the agents' ``slots`` [M]."""
+        """Bilinear field values at ``points`` [M, ..., 2] for the agents' ``slots`` [M]. Beyond the grid
+        (which spans the walls and the goal; the plane outside is free) a point gets the value at the
+        grid's edge plus its straight distance to that edge, so that the field still points home."""
         meta = self._meta[slots]
         extra = (1,) * (points.ndim - 2)
         off, h, w, x0, y0, res = (meta[:, i].reshape(-1, *extra) for i in range(6))
-        fx = (points[..., 0] - x0) / res - 0.5
-        fy = (points[..., 1] - y0) / res - 0.5
-        fx = np.clip(fx, 0.0, w - 1.000001)
-        fy = np.clip(fy, 0.0, h - 1.000001)
+        gx = (points[..., 0] - x0) / res - 0.5
+        gy = (points[..., 1] - y0) / res - 0.5
+        fx = np.clip(gx, 0.0, w - 1.000001)
+        fy = np.clip(gy, 0.0, h - 1.000001)
+        outside = res * np.hypot(gx - fx, gy - fy)
         c0 = np.floor(fx)
         r0 = np.floor(fy)
         tx, ty = fx - c0, fy - r0
@@ -170,7 +173,7 @@ class _FieldStore:
             return f[(off + r * w + c).astype(np.int64)]
 
         return (at(r0, c0) * (1 - tx) * (1 - ty) + at(r0, c1) * tx * (1 - ty)
-                + at(r1, c0) * (1 - tx) * ty + at(r1, c1) * tx * ty)
+                + at(r1, c0) * (1 - tx) * ty + at(r1, c1) * tx * ty) + outside
 
 
 # ------------------------------------------------------------------------------------ sampling MPC

@@ -86,3 +86,13 @@ def test_matrix_bad_input():
         run_matrix(["straight"], ["nope"], OPEN, Protocol(episodes=2))
     with pytest.raises(ValueError, match="no robot"):
         run_matrix([], ["static"], OPEN, Protocol(episodes=2))
+
+
+def test_mpc_walks_to_a_far_goal_on_a_plane_without_walls():
+    # without walls the navigation grid spans only the goal's surroundings: beyond it the field must
+    # keep pointing home (it once went flat there, and the MPC stood still in the open arena)
+    plane = OPEN.replace(map_family="open", pedestrian_number=0, arena_size=12.0, goal_distance_min=8.0,
+                         goal_distance_max=10.0, time_limit=20.0)
+    mpc = collisions("mpc", plane, n=6)
+    assert mpc["reached"]["rate"] == 1.0
+    assert mpc["time_to_goal"]["mean"] < 1.3 * 10.0 / plane.robot_speed
