@@ -91,20 +91,23 @@ class PerfScoreConfig:
 
     Per step: ``goal`` once when the goal is reached; ``-wall_penalty`` while the clearance to static
     obstacles is negative; ``-(1 - exp(c_d - pedestrian_distance))`` while the clearance to the
-    nearest pedestrian c_d is at most ``pedestrian_distance``. ``progress_weight`` times the metres
-    gained towards the goal is a separate shaping term for training from scratch (0 = PerfScore only).
+    nearest pedestrian c_d is at most ``pedestrian_distance``. Two separate shaping terms are for
+    training from scratch (0 = PerfScore only): ``progress_weight`` times the metres gained towards the
+    goal, and ``-collision_penalty`` on every step the agent overlaps another agent (c_d < 0).
     """
 
     goal: float = 1.0
     wall_penalty: float = 0.25
     pedestrian_distance: float = 0.3
     progress_weight: float = 0.0
+    collision_penalty: float = 0.0
 
     _BOUNDS = {
         "goal": _Bound(0.0, 100.0),
         "wall_penalty": _Bound(0.0, 100.0),
         "pedestrian_distance": _Bound(0.0, 10.0),
         "progress_weight": _Bound(0.0, 100.0),
+        "collision_penalty": _Bound(0.0, 100.0),
     }
 
     def __post_init__(self) -> None:

@@ -6,7 +6,8 @@ With c_s the clearance to static obstacles and c_d the clearance to the nearest 
 * ``wall``: -wall_penalty on a step whose motion was stopped by a wall (the robot cannot pass into a
   wall, so touching it is the paper's g_min < 0);
 * ``pedestrian``: -(1 - exp(c_d - pedestrian_distance)) while c_d <= pedestrian_distance;
-* ``progress`` (training shaping, not part of PerfScore): progress_weight x metres gained towards the goal.
+* ``progress`` (training shaping, not part of PerfScore): progress_weight x metres gained towards the goal;
+* ``collision`` (training shaping, not part of PerfScore): -collision_penalty while c_d < 0 (overlap).
 
 The per-step PerfScore is goal + wall + pedestrian; the episode PerfScore is its sum.
 """
@@ -31,6 +32,7 @@ class StepScore:
     wall: np.ndarray
     pedestrian: np.ndarray
     progress: np.ndarray
+    collision: np.ndarray
 
     @property
     def perfscore(self) -> np.ndarray:
@@ -38,11 +40,12 @@ class StepScore:
 
     @property
     def reward(self) -> np.ndarray:
-        """What a learner is trained on: PerfScore plus the shaping term."""
-        return self.perfscore + self.progress
+        """What a learner is trained on: PerfScore plus the shaping terms."""
+        return self.perfscore + self.progress + self.collision
 
     def terms(self) -> dict[str, np.ndarray]:
-        return {"goal": self.goal, "wall": self.wall, "pedestrian": self.pedestrian, "progress": self.progress}
+        return {"goal": self.goal, "wall": self.wall, "pedestrian": self.pedestrian, "progress": self.progress,
+                "collision": self.collision}
 
 
 def pedestrian_term(dynamic_clearance: np.ndarray, distance: np.ndarray | float) -> np.ndarray:
@@ -64,6 +67,7 @@ def perfscore_step(
     wall_penalty: np.ndarray | float | None = None,
     pedestrian_distance: np.ndarray | float | None = None,
     progress_weight: np.ndarray | float | None = None,
+    collision_penalty: np.ndarray | float | None = None,
 ) -> StepScore:
     """The terms for one step. Parameters come from ``config`` or, per environment, from arrays."""
     config = config or _DEFAULT
@@ -71,9 +75,11 @@ def perfscore_step(
     wall_penalty = config.wall_penalty if wall_penalty is None else wall_penalty
     distance = config.pedestrian_distance if pedestrian_distance is None else pedestrian_distance
     weight = config.progress_weight if progress_weight is None else progress_weight
+    penalty = config.collision_penalty if collision_penalty is None else collision_penalty
     return StepScore(
         goal=np.where(reached, goal, 0.0),
         wall=np.where(wall_contact, -np.asarray(wall_penalty, dtype=np.float64), 0.0),
         pedestrian=pedestrian_term(dynamic_clearance, distance),
         progress=np.asarray(weight, dtype=np.float64) * progress,
+        collision=np.where(np.asarray(dynamic_clearance) < 0, -np.asarray(penalty, dtype=np.float64), 0.0),
     )

@@ -131,6 +131,7 @@ class CrowdSimulation:
             "wall_penalty": np.array([x.reward.wall_penalty for x in c])[:, None],
             "pedestrian_distance": np.array([x.reward.pedestrian_distance for x in c])[:, None],
             "progress_weight": np.array([x.reward.progress_weight for x in c])[:, None],
+            "collision_penalty": np.array([x.reward.collision_penalty for x in c])[:, None],
         }
 
     def _controller(self, name: str) -> Controller:
@@ -245,6 +246,7 @@ class CrowdSimulation:
             wall_penalty=self._reward["wall_penalty"],
             pedestrian_distance=self._reward["pedestrian_distance"],
             progress_weight=self._reward["progress_weight"],
+            collision_penalty=self._reward["collision_penalty"],
         )
         self.reached_ever |= reached
         overlap = dynamic < 0

@@ -59,6 +59,7 @@ LOG_KEYS = (
     "Episode/term_wall",
     "Episode/term_pedestrian",
     "Episode/term_progress",
+    "Episode/term_collision",
 )
 
 
@@ -135,7 +136,7 @@ class CrowdVecEnv(VecEnv):
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
-        self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collisions")}
+        self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collision", "collisions")}
         self.reset()
 
     # ------------------------------------------------------------------ helpers
@@ -213,7 +214,7 @@ class CrowdVecEnv(VecEnv):
         terminated = result.terminated[e_idx, i_idx]
         truncated = result.truncated[e_idx, i_idx]
 
-        for name in ("goal", "wall", "pedestrian", "progress"):
+        for name in ("goal", "wall", "pedestrian", "progress", "collision"):
             self._acc[name] += getattr(score, name)[:, ROBOT]
         self._acc["collisions"] += result.wall_collision[:, ROBOT] | result.pedestrian_collision[:, ROBOT]
         self.episode_length_buf += 1
@@ -233,6 +234,7 @@ class CrowdVecEnv(VecEnv):
                 "Episode/term_wall": self._acc["wall"][ended],
                 "Episode/term_pedestrian": self._acc["pedestrian"][ended],
                 "Episode/term_progress": self._acc["progress"][ended],
+                "Episode/term_collision": self._acc["collision"][ended],
             }
             log = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in values.items()}
         if self.learn_pedestrians:

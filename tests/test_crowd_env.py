@@ -138,8 +138,8 @@ def test_infos_carry_perfscore_terms_and_episode_score():
     while env.agents:
         _, rew, _, _, infos = env.step({"robot_0": [1.0, 0.0]})
         info = infos["robot_0"]
-        assert set(info["terms"]) == {"goal", "wall", "pedestrian", "progress"}
-        assert info["perfscore"] == pytest.approx(sum(v for k, v in info["terms"].items() if k != "progress"))
+        assert set(info["terms"]) == {"goal", "wall", "pedestrian", "progress", "collision"}
+        assert info["perfscore"] == pytest.approx(sum(v for k, v in info["terms"].items() if k not in ("progress", "collision")))
         total += info["perfscore"]
         assert info["episode_perfscore"] == pytest.approx(total)
     assert "episode" in info and info["episode"]["steps"] <= 20

@@ -64,3 +64,12 @@ def test_config_changes_terms():
     s = score(reached=True, wall=True, cd=0.4, config=cfg)
     assert s.goal[0] == 2.0 and s.wall[0] == -0.5
     assert s.pedestrian[0] == pytest.approx(-(1 - math.exp(-0.1)))
+
+
+@pytest.mark.parametrize(("cd", "expected"), [(-0.01, -2.0), (0.0, 0.0), (0.2, 0.0), (np.inf, 0.0)])
+def test_collision_shaping_only_while_overlapping(cd, expected):
+    cfg = PerfScoreConfig(collision_penalty=2.0)
+    s = score(cd=cd, config=cfg)
+    assert s.collision[0] == expected
+    assert s.reward[0] == pytest.approx(s.perfscore[0] + expected)  # shaping, not part of PerfScore
+    assert score(cd=cd).collision[0] == 0.0  # off by default
