@@ -8,16 +8,39 @@ that an environment's episode is the same bit for bit whether it runs alone or b
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import numpy as np
 
 STREAMS: tuple[str, ...] = ("map", "pedestrians", "robot", "controllers")
 """The named child streams of an episode seed, in spawn order (never reorder: it changes episodes)."""
 
 
-def episode_generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
+class EpisodeStreams(Mapping[str, np.random.Generator]):
+    """The child generators of one episode seed by name, each made on first use (making a generator
+    costs tens of microseconds, and most callers need only some of the streams)."""
+
+    def __init__(self, seq: np.random.SeedSequence) -> None:
+        self._children = dict(zip(STREAMS, seq.spawn(len(STREAMS))))
+        self._made: dict[str, np.random.Generator] = {}
+
+    def __getitem__(self, name: str) -> np.random.Generator:
+        gen = self._made.get(name)
+        if gen is None:
+            gen = self._made[name] = np.random.default_rng(self._children[name])
+        return gen
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(STREAMS)
+
+    def __len__(self) -> int:
+        return len(STREAMS)
+
+
+def episode_generators(seed: int | np.random.SeedSequence) -> EpisodeStreams:
     """Child generators for one episode, one per name in `STREAMS`."""
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(_check_seed(seed))
-    return {name: np.random.default_rng(child) for name, child in zip(STREAMS, seq.spawn(len(STREAMS)))}
+    return EpisodeStreams(seq)
 
 
 def episode_key(seed: int | np.random.SeedSequence) -> np.uint64:

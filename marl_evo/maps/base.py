@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numba import njit
 from shapely.geometry import MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
@@ -55,6 +56,28 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     ex = px - t * dx
     ey = py - t * dy
     return np.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True, error_model="numpy")
+def _nearest_segment_distance(points, segments):  # pragma: no cover - compiled
+    """min over segments of `point_segment_distance` [n], with the same floating-point operations."""
+    n, k = len(points), len(segments)
+    out = np.full(n, np.inf)
+    for j in range(k):
+        ax, ay = segments[j, 0], segments[j, 1]
+        dx, dy = segments[j, 2] - ax, segments[j, 3] - ay
+        len2 = dx * dx + dy * dy
+        inv = 1.0 / len2 if len2 > 0.0 else 0.0
+        for i in range(n):
+            px = points[i, 0] - ax
+            py = points[i, 1] - ay
+            t = min(max((px * dx + py * dy) * inv, 0.0), 1.0)
+            ex = px - t * dx
+            ey = py - t * dy
+            d = math.sqrt(ex * ex + ey * ey)
+            if d < out[i]:
+                out[i] = d
+    return out
 
 
 def segment_segment_distance(a: np.ndarray, b: np.ndarray, segments: np.ndarray) -> np.ndarray:
@@ -331,10 +354,7 @@ class Map:
         walls = self.walls
         if len(walls) == 0:
             return np.full(len(p), np.inf)
-        out = np.empty(len(p))
-        for sl in _chunks(len(p), len(walls)):
-            out[sl] = point_segment_distance(p[sl], walls).min(axis=1)
-        return out
+        return _nearest_segment_distance(p, np.ascontiguousarray(walls, dtype=np.float64))
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """bool [n]: the point lies in the interior of free space."""

@@ -33,26 +33,26 @@ def load_scenario(state: WorldState, env: int, scenario: Scenario) -> WorldState
     state.circle_radius[env] = 0.0
     state.walk_period[env] = np.inf
     state.walk_timer[env] = np.inf
-    for i, agent in enumerate(scenario.agents):
-        plan = agent.plan
-        state.pos[env, i] = agent.position
-        state.heading[env, i] = agent.heading
-        state.radius[env, i] = agent.radius
-        state.v_max[env, i] = agent.v_max
-        state.max_turn[env, i] = agent.max_turn
-        state.goal[env, i] = agent.goal
-        state.wall_blocked[env, i] = agent.wall_blocked
+    agents, plans = scenario.agents, [a.plan for a in scenario.agents]
+    state.pos[env, :n] = [a.position for a in agents]
+    state.heading[env, :n] = [a.heading for a in agents]
+    state.radius[env, :n] = [a.radius for a in agents]
+    state.v_max[env, :n] = [a.v_max for a in agents]
+    state.max_turn[env, :n] = [a.max_turn for a in agents]
+    state.goal[env, :n] = [a.goal for a in agents]
+    state.wall_blocked[env, :n] = [a.wall_blocked for a in agents]
+    for i, plan in enumerate(plans):
         k = min(len(plan.waypoints), MAX_WAYPOINTS)
         state.wp[env, i, :k] = plan.waypoints[:k]
         state.wp_count[env, i] = k
-        state.walk_speed[env, i] = plan.speed
-        state.walk_speed_low[env, i], state.walk_speed_high[env, i] = plan.speed_range
-        state.walk_period[env, i] = plan.period
-        state.walk_timer[env, i] = plan.period
-        state.circle_center[env, i] = plan.circle_center
-        state.circle_radius[env, i] = plan.circle_radius
-        state.circle_omega[env, i] = plan.circle_omega
-        state.circle_phase[env, i] = plan.circle_phase
+    state.walk_speed[env, :n] = [p.speed for p in plans]
+    state.walk_speed_low[env, :n] = [p.speed_range[0] for p in plans]
+    state.walk_speed_high[env, :n] = [p.speed_range[1] for p in plans]
+    state.walk_period[env, :n] = state.walk_timer[env, :n] = [p.period for p in plans]
+    state.circle_center[env, :n] = [p.circle_center for p in plans]
+    state.circle_radius[env, :n] = [p.circle_radius for p in plans]
+    state.circle_omega[env, :n] = [p.circle_omega for p in plans]
+    state.circle_phase[env, :n] = [p.circle_phase for p in plans]
     # padding agents sit far away, so no kernel ever sees them even if a mask were missed
     state.pos[env, n:] = 1e6
     state.radius[env, n:] = 0.0

@@ -10,10 +10,13 @@ clearance, so that it is walkable.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from marl_evo.config import EnvConfig
 from marl_evo.maps import Map, generate_map
@@ -88,11 +91,16 @@ def map_for(config: EnvConfig, seed: int, map_pool: int | None = None, map_index
     """The map of an episode: its own (seeded from the episode) or one of ``map_pool`` cached maps.
     ``map_index`` picks cached map number ``map_index`` directly (the map a pool draw of that number
     gives), so that an evaluation can say which of its maps each episode uses."""
+    return _map_from(config, episode_generators(seed), map_pool, map_index)
+
+
+def _map_from(config: EnvConfig, streams: Mapping[str, np.random.Generator], map_pool: int | None,
+              map_index: int | None) -> Map:
     if map_index is not None:
         if isinstance(map_index, bool) or not isinstance(map_index, (int, np.integer)) or map_index < 0:
             raise ValueError(f"map_index = {map_index!r}: expected a non-negative integer")
         return _cached_map(config, int(map_index))
-    rng = episode_generators(seed)["map"]
+    rng = streams["map"]
     if map_pool is None:
         return generate_map(config, rng)
     return _cached_map(config, int(rng.integers(map_pool)))
@@ -109,7 +117,7 @@ def build_scenario(
     """Draw an episode. ``pedestrian_controller`` overrides the config's scripted mix for every pedestrian
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's."""
     gens = episode_generators(seed)
-    world_map = map_for(config, seed, map_pool, map_index)
+    world_map = _map_from(config, gens, map_pool, map_index)
     robot_rng, rng = gens["robot"], gens["pedestrians"]
 
     start, goal = draw_start_goal(world_map, config, robot_rng)
@@ -211,25 +219,53 @@ def _pedestrian_starts(
         return np.zeros((0, 2))
     clearance = float(radii.max()) + PATH_MARGIN
     candidates = world_map.sample_free(rng, 4 * n + 8, clearance)
-    used = np.zeros(len(candidates), bool)
-    out = np.empty((n, 2))
-    # distance from every candidate to every placed disc, one column per disc as it is placed (the
-    # same numbers, and so the same picks, as testing each placed disc in turn, in O(n) numpy calls)
-    dist = np.empty((len(candidates), len(taken) + n))
-    placed_r = np.empty(len(taken) + n)
-    for k, (p, rp) in enumerate(taken):
-        dist[:, k] = np.hypot(*(candidates - p).T)
-        placed_r[k] = rp
-    k = len(taken)
-    for i, r in enumerate(radii):
-        ok = ~used & (dist[:, :k] >= r + placed_r[:k] + 0.3).all(axis=1)
-        pick = int(np.flatnonzero(ok)[0]) if ok.any() else int(np.flatnonzero(~used)[0] if (~used).any() else 0)
+    taken_pos = np.array([p for p, _ in taken], dtype=np.float64).reshape(-1, 2)
+    taken_r = np.array([r for _, r in taken], dtype=np.float64)
+    return candidates[_pick_apart(candidates, taken_pos, taken_r, np.asarray(radii, dtype=np.float64), START_GAP)]
+
+
+START_GAP = 0.3
+"""Gap [m] kept between pedestrians' start discs (and the robot's start and goal) where space allows."""
+
+
+@njit(cache=True, error_model="numpy")
+def _pick_apart(candidates, taken_pos, taken_r, radii, gap):  # pragma: no cover - compiled
+    """Greedy picks, one per radius in order: the first unused candidate whose disc keeps ``gap`` from
+    every disc placed so far (the taken ones first), else the first unused one (else candidate 0)."""
+    m, t, n = len(candidates), len(taken_r), len(radii)
+    placed = np.empty((t + n, 2))
+    placed_r = np.empty(t + n)
+    placed[:t] = taken_pos
+    placed_r[:t] = taken_r
+    used = np.zeros(m, np.bool_)
+    picks = np.empty(n, np.int64)
+    k = t
+    for i in range(n):
+        r = radii[i]
+        pick = -1
+        first_unused = -1
+        for c in range(m):
+            if used[c]:
+                continue
+            if first_unused < 0:
+                first_unused = c
+            ok = True
+            for j in range(k):
+                d = math.hypot(candidates[c, 0] - placed[j, 0], candidates[c, 1] - placed[j, 1])
+                if not d >= r + placed_r[j] + gap:
+                    ok = False
+                    break
+            if ok:
+                pick = c
+                break
+        if pick < 0:
+            pick = first_unused if first_unused >= 0 else 0
         used[pick] = True
-        out[i] = candidates[pick]
-        dist[:, k] = np.hypot(*(candidates - out[i]).T)
-        placed_r[k] = float(r)
+        picks[i] = pick
+        placed[k] = candidates[pick]
+        placed_r[k] = r
         k += 1
-    return out
+    return picks
 
 
 class WalkerPaths:
@@ -271,13 +307,12 @@ class WalkerPaths:
             k = int(missing.sum())
             ends[missing] = self._first_ok(starts[missing], clearance[missing], np.full((k, 32), scale),
                                            rng.uniform(-np.pi, np.pi, (k, 32)))
-        plans = []
-        for p, q in zip(starts, ends):
-            if np.isnan(q[0]):
-                plans.append(AgentPlan(waypoints=p[None].copy()))
-            else:
-                plans.append(AgentPlan(waypoints=np.stack([q, p]), speed=speed, speed_range=(speed, speed)))
-        return plans
+        legs = np.stack([ends, starts], axis=1)  # [n, 2, 2]: out to the end, back to the start
+        return [
+            AgentPlan(waypoints=legs[i, 1:]) if np.isnan(ends[i, 0])
+            else AgentPlan(waypoints=legs[i], speed=speed, speed_range=(speed, speed))
+            for i in range(n)
+        ]
 
     def circle(self, starts, radii, speeds, rng, chords: int = 24) -> list[AgentPlan]:
         """A circle of radius 0.6-3 m through the start, inside free space."""
