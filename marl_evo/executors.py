@@ -200,19 +200,28 @@ def _run_inline(fn, tasks, pending, finish, retries) -> None:
             break
 
 
-def _run_pool(fn, tasks, pending, finish, workers, retries, start_method) -> None:
+def process_pool(workers: int, start_method: str | None = None):
+    """A `ProcessPoolExecutor` whose workers run one torch and one numba thread each. By default its
+    workers fork from a fork server that has imported the package once (quick to start, and safe next
+    to torch's threads); "spawn" where there is no fork server."""
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+    from concurrent.futures import ProcessPoolExecutor
 
-    if start_method is None:  # a fork server that has imported the package once: quick, thread-safe workers
+    if start_method is None:
         start_method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     context = multiprocessing.get_context(start_method)
     if start_method == "forkserver":
         context.set_forkserver_preload(["marl_evo.evaluation.plan"])
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+
+
+def _run_pool(fn, tasks, pending, finish, workers, retries, start_method) -> None:
+    from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
+
     queue = list(pending)
     attempts = {k: 0 for k in pending}
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+    pool = process_pool(workers, start_method)
     in_flight: dict[Any, str] = {}
     idle_rebuilds = 0  # pools that broke with no chunk to charge it to (guards against a loop)
     charged = 0
@@ -259,7 +268,7 @@ def _run_pool(fn, tasks, pending, finish, workers, retries, start_method) -> Non
                     if idle_rebuilds > retries + 1:
                         raise ChunkError(f"the process pool broke {idle_rebuilds} times without finishing a chunk")
                 pool.shutdown(wait=True, cancel_futures=True)
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+                pool = process_pool(workers, start_method)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

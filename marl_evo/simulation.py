@@ -165,19 +165,28 @@ class CrowdSimulation:
         seeds: Sequence[int],
         envs: Sequence[int] | np.ndarray | None = None,
         map_indices: Sequence[int] | None = None,
+        scenarios: Sequence[Scenario | None] | None = None,
     ) -> None:
         """Start new episodes in slots ``envs`` (default: all) with the given seeds; ``map_indices``
-        (one per slot) picks each episode's cached map by number instead of drawing it."""
+        (one per slot) picks each episode's cached map by number instead of drawing it. ``scenarios``
+        (one per slot, or None) are those episodes already drawn (e.g. by a
+        `marl_evo.world.prefetch.ScenarioPrefetcher`); a None entry is drawn here."""
         envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64)
         if len(seeds) != len(envs):
             raise ValueError(f"{len(seeds)} seeds for {len(envs)} environments")
         if map_indices is not None and len(map_indices) != len(envs):
             raise ValueError(f"{len(map_indices)} map indices for {len(envs)} environments")
+        if scenarios is not None and len(scenarios) != len(envs):
+            raise ValueError(f"{len(scenarios)} scenarios for {len(envs)} environments")
         for j, (env, seed) in enumerate(zip(envs, seeds)):
-            scenario = build_scenario(
-                self.configs[env], int(seed), pedestrian_controller=self.pedestrian_controller, map_pool=self.map_pool,
-                map_index=None if map_indices is None else int(map_indices[j]),
-            )
+            scenario = None if scenarios is None else scenarios[j]
+            if scenario is not None and (scenario.seed != int(seed) or scenario.config != self.configs[env]):
+                raise ValueError(f"scenario {j} is of seed {scenario.seed} or another config, not of slot {env}'s seed {seed}")
+            if scenario is None:
+                scenario = build_scenario(
+                    self.configs[env], int(seed), pedestrian_controller=self.pedestrian_controller,
+                    map_pool=self.map_pool, map_index=None if map_indices is None else int(map_indices[j]),
+                )
             self.state = load_scenario(self.state, int(env), scenario)
             self._grow_bookkeeping()
             self.scenarios[env] = scenario

@@ -10,6 +10,7 @@ A training TOML mirrors rsl-rl's runner config, plus the environment and the run
     learn_pedestrians = false     # true: pedestrians share the policy and walk to goals of their own
     map_pool = 64                 # maps cached per config (scenario building is the costly part)
     threads = 1                   # torch and numba threads
+    prefetch = true               # draw upcoming episodes' scenarios in a worker process (same episodes)
 
     [env]                         # an EnvConfig table, or env = "path.toml", or [env] file = "path.toml"
     file = "../envs/ga3c_open_arena.toml"   # plus overriding fields, e.g. [env.reward] progress_weight
@@ -70,6 +71,7 @@ TOP_LEVEL = {
     "learn_pedestrians": "true or false",
     "map_pool": "maps cached per config (a positive integer, or 0 for a new map every episode)",
     "threads": "torch and numba threads (a positive integer)",
+    "prefetch": "true or false: draw upcoming scenarios in a worker process",
     "env": "an EnvConfig table or a TOML path",
     "runner": "a table of rsl-rl runner keys",
     "algorithm": "a table of PPO keys",
@@ -215,6 +217,9 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         _fail(source, f"learn_pedestrians = {out['learn_pedestrians']!r}: expected true or false")
     out["map_pool"] = _int(source, "map_pool", data.get("map_pool", 64), 0)
     out["threads"] = _int(source, "threads", data.get("threads", 1), 1)
+    out["prefetch"] = data.get("prefetch", True)
+    if not isinstance(out["prefetch"], bool):
+        _fail(source, f"prefetch = {out['prefetch']!r}: expected true or false")
     if "env" not in data:
         _fail(source, "missing [env]: give an EnvConfig table or env = 'path/to/scenario.toml'")
     out["env"] = _resolve_env(source, data["env"], base_dir)
@@ -399,6 +404,7 @@ def build_env(config: Mapping[str, Any]):
         actions=config["actions"],
         learn_pedestrians=config["learn_pedestrians"],
         map_pool=config["map_pool"] or None,
+        prefetch=config.get("prefetch", False),
     )
 
 
@@ -476,6 +482,7 @@ def train(
             print(f"train {name}: already at {done} iteration(s), nothing to train", file=stream, flush=True)
     finally:
         log_file.close()
+        env.close()
     export_policy(run_dir)
     if evaluate:
         _final_evaluation(run_dir, resolved, stream, quiet)

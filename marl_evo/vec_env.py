@@ -42,12 +42,15 @@ from marl_evo.config import EnvConfig
 from marl_evo.policies.rsl_models import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
+from marl_evo.world.prefetch import ScenarioPrefetcher
 from marl_evo.world.state import ROBOT
 
 __all__ = ["LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
 
 TRAINING_SEED_BASE = 2**31
 """Training episode seeds lie in [2**31, 2**62): evaluation seeds below 2**31 are never trained on."""
+SEED_BLOCK = 256
+"""Episode seeds are drawn from the stream this many at a time."""
 
 LOG_KEYS = (
     "Episode/success",
@@ -77,6 +80,9 @@ class CrowdVecEnv(VecEnv):
         learn_pedestrians: the pedestrians are learning agents too (sharing the policy).
         map_pool: draw maps from this many cached maps per config (None: a new map every episode).
         device: where the returned tensors live (the simulation runs on the CPU).
+        prefetch: draw the next episodes' scenarios ahead in a worker process
+            (`marl_evo.world.prefetch`); needs a map pool and one config for every environment (else
+            it is off). It changes no episode, only where the scenarios are drawn.
     """
 
     def __init__(
@@ -90,6 +96,7 @@ class CrowdVecEnv(VecEnv):
         learn_pedestrians: bool = False,
         map_pool: int | None = 64,
         device: str = "cpu",
+        prefetch: bool = False,
     ) -> None:
         if observation not in OBSERVATION_KINDS:
             raise ValueError(f"observation = {observation!r}: expected one of {OBSERVATION_KINDS}")
@@ -133,6 +140,11 @@ class CrowdVecEnv(VecEnv):
         self._env_index = np.repeat(np.arange(e), self.agents_per_env)
         self._agent_index = np.tile(np.arange(self.agents_per_env), e)
         self._seed_rng = np.random.default_rng(self.seed)
+        self._upcoming: list[int] = []  # seeds drawn from the stream, not yet used
+        self._prefetcher = (
+            ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK)
+            if prefetch and map_pool and len(set(configs)) == 1 else None
+        )
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
@@ -150,7 +162,16 @@ class CrowdVecEnv(VecEnv):
         return mask
 
     def _draw_seeds(self, n: int) -> list[int]:
-        return [int(s) for s in self._seed_rng.integers(TRAINING_SEED_BASE, 2**62, size=n)]
+        """The next n episode seeds. The stream is drawn in blocks of `SEED_BLOCK`, one block ahead when
+        prefetching, so the seeds are the same with and without a prefetcher."""
+        ahead = SEED_BLOCK if self._prefetcher is not None else 0
+        while len(self._upcoming) < n + ahead:
+            block = [int(s) for s in self._seed_rng.integers(TRAINING_SEED_BASE, 2**62, size=SEED_BLOCK)]
+            self._upcoming.extend(block)
+            if self._prefetcher is not None:
+                self._prefetcher.schedule(self.sim.configs[0], block)
+        seeds, self._upcoming = self._upcoming[:n], self._upcoming[n:]
+        return seeds
 
     def _observe(self) -> TensorDict:
         obs = self.sim.observe(self._learner_mask(), self.observation)
@@ -160,7 +181,10 @@ class CrowdVecEnv(VecEnv):
 
     def _reset_envs(self, envs: np.ndarray) -> None:
         seeds = self._draw_seeds(len(envs))
-        self.sim.reset(seeds, envs)
+        scenarios = None
+        if self._prefetcher is not None:
+            scenarios = [self._prefetcher.take(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
+        self.sim.reset(seeds, envs, scenarios=scenarios)
         self.episode_seeds[envs] = seeds
         self._respawns[envs] = 0
         for acc in self._acc.values():
@@ -265,6 +289,7 @@ class CrowdVecEnv(VecEnv):
             "acc": {k: v.copy() for k, v in self._acc.items()},
             "episode_length_buf": self.episode_length_buf.cpu().numpy().copy(),
             "seed_rng": self._seed_rng.bit_generator.state,
+            "upcoming_seeds": list(self._upcoming),
             "cfg": dict(self.cfg),
         }
 
@@ -283,4 +308,13 @@ class CrowdVecEnv(VecEnv):
         self._acc = {k: np.asarray(v).copy() for k, v in state["acc"].items()}
         self.episode_length_buf = torch.from_numpy(np.asarray(state["episode_length_buf"])).to(self.device)
         self._seed_rng.bit_generator.state = state["seed_rng"]
+        self._upcoming = [int(x) for x in state.get("upcoming_seeds", [])]
+        if self._prefetcher is not None and self._upcoming:
+            self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
         self._observe()
+
+    def close(self) -> None:
+        """Stop the scenario prefetcher's worker, if any."""
+        if self._prefetcher is not None:
+            self._prefetcher.close()
+            self._prefetcher = None

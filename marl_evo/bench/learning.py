@@ -3,7 +3,10 @@
 Both use the from-scratch model on the "full" observation of the GA3C-CADRL home setting
 (`envs/ga3c_open_arena.toml` values) and the default PPO settings of ``policies/ppo_open_arena.toml``;
 "learner alone" times ``PPO.update`` on the very batch the end-to-end run collected, so the
-difference between the two rows is the simulation (stepping, observing, resetting episodes).
+difference between the two is the environment side (stepping, observing, resetting episodes, acting),
+shown as its own rate: the environment costs less than the learner when that rate is the higher one.
+The end-to-end run is timed with scenarios prefetched in a worker process (what ``marl-evo train``
+does) and without.
 """
 
 from __future__ import annotations
@@ -25,13 +28,14 @@ ARENA = EnvConfig(
 )
 
 
-def _runner(num_envs: int, steps: int, observation: str = "full", actions: str = "continuous", checkpoint=None):
+def _runner(num_envs: int, steps: int, observation: str = "full", actions: str = "continuous", checkpoint=None,
+            prefetch: bool = True):
     from rsl_rl.runners import OnPolicyRunner
 
     from marl_evo.training import default_models
     from marl_evo.vec_env import CrowdVecEnv
 
-    env = CrowdVecEnv(ARENA, num_envs, seed=0, observation=observation, actions=actions, map_pool=8)
+    env = CrowdVecEnv(ARENA, num_envs, seed=0, observation=observation, actions=actions, map_pool=8, prefetch=prefetch)
     actor, critic = default_models(observation, actions)
     if checkpoint is not None:
         actor["checkpoint"] = critic["checkpoint"] = checkpoint
@@ -68,17 +72,30 @@ def _time_update(runner, repeats: int) -> float:
 
 
 def rows(quick: bool = False) -> list[Row]:
-    torch.manual_seed(0)
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 2 if quick else 5
-    runner = _runner(num_envs, steps)
     batch = num_envs * steps
-    elapsed = _time_learn(runner, iterations)
-    out: list[Row] = [
-        (f"PPO end to end, full obs, {num_envs} envs x {steps} steps", iterations * batch / elapsed, "samples/s"),
-    ]
-    update = _time_update(runner, 2 if quick else 5)
-    out.append((f"PPO learner alone (5 epochs x 4 minibatches), same {batch}-sample batch", batch / update, "samples/s"))
+    out: list[Row] = []
+    per_sample = {}
+    for prefetch in (True, False):
+        torch.manual_seed(0)
+        runner = _runner(num_envs, steps, prefetch=prefetch)
+        try:
+            elapsed = _time_learn(runner, iterations)
+            if not prefetch:
+                update = _time_update(runner, 2 if quick else 5)
+        finally:
+            runner.env.close()
+        per_sample[prefetch] = elapsed / (iterations * batch)
+        how = "scenarios prefetched in a worker" if prefetch else "scenarios drawn in the loop"
+        out.append((f"PPO end to end, full obs, {num_envs} envs x {steps} steps, {how}", 1 / per_sample[prefetch], "samples/s"))
+    learner = update / batch
+    out.append((f"PPO learner alone (5 epochs x 4 minibatches), same {batch}-sample batch", 1 / learner, "samples/s"))
+    for prefetch in (True, False):
+        env_cost = per_sample[prefetch] - learner  # collection: stepping, observing, resets, acting
+        label = "prefetched" if prefetch else "in the loop"
+        out.append((f"environment side alone (end to end minus learner), scenarios {label}",
+                    1 / env_cost if env_cost > 0 else float("inf"), "samples/s"))
     return out
 
 

@@ -60,13 +60,15 @@ class AgentSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A map and its agents (index 0: the robot); ``key`` seeds the in-episode counter stream."""
+    """A map and its agents (index 0: the robot); ``key`` seeds the in-episode counter stream;
+    ``map_index``: which cached map of the config it uses (None: a map of its own)."""
 
     config: EnvConfig
     seed: int
     map: Map
     agents: tuple[AgentSpec, ...]
     key: np.uint64
+    map_index: int | None = None
 
     @property
     def num_agents(self) -> int:
@@ -91,19 +93,25 @@ def map_for(config: EnvConfig, seed: int, map_pool: int | None = None, map_index
     """The map of an episode: its own (seeded from the episode) or one of ``map_pool`` cached maps.
     ``map_index`` picks cached map number ``map_index`` directly (the map a pool draw of that number
     gives), so that an evaluation can say which of its maps each episode uses."""
-    return _map_from(config, episode_generators(seed), map_pool, map_index)
+    return _map_from(config, episode_generators(seed), map_pool, map_index)[0]
+
+
+def cached_map(config: EnvConfig, map_index: int) -> Map:
+    """Cached map number ``map_index`` of ``config`` (what `map_for` gives for that number)."""
+    return _cached_map(config, int(map_index))
 
 
 def _map_from(config: EnvConfig, streams: Mapping[str, np.random.Generator], map_pool: int | None,
-              map_index: int | None) -> Map:
+              map_index: int | None) -> tuple[Map, int | None]:
     if map_index is not None:
         if isinstance(map_index, bool) or not isinstance(map_index, (int, np.integer)) or map_index < 0:
             raise ValueError(f"map_index = {map_index!r}: expected a non-negative integer")
-        return _cached_map(config, int(map_index))
+        return _cached_map(config, int(map_index)), int(map_index)
     rng = streams["map"]
     if map_pool is None:
-        return generate_map(config, rng)
-    return _cached_map(config, int(rng.integers(map_pool)))
+        return generate_map(config, rng), None
+    index = int(rng.integers(map_pool))
+    return _cached_map(config, index), index
 
 
 def build_scenario(
@@ -117,7 +125,7 @@ def build_scenario(
     """Draw an episode. ``pedestrian_controller`` overrides the config's scripted mix for every pedestrian
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's."""
     gens = episode_generators(seed)
-    world_map = _map_from(config, gens, map_pool, map_index)
+    world_map, map_index = _map_from(config, gens, map_pool, map_index)
     robot_rng, rng = gens["robot"], gens["pedestrians"]
 
     start, goal = draw_start_goal(world_map, config, robot_rng)
@@ -174,7 +182,7 @@ def build_scenario(
                 plan=plans[i],
             )
         )
-    return Scenario(config, seed, world_map, tuple(agents), episode_key(seed))
+    return Scenario(config, seed, world_map, tuple(agents), episode_key(seed), map_index)
 
 
 def _toward(a: np.ndarray, b: np.ndarray) -> float:

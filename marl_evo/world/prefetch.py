@@ -1,0 +1,114 @@
+"""Drawing the scenarios of future episodes ahead of time, in a worker process.
+
+A scenario is a pure function of (config, seed, pedestrian controller, map pool), so where it is drawn
+changes nothing: a learner that knows its next episode seeds (`marl_evo.vec_env.CrowdVecEnv` draws
+them in blocks) hands them to a `ScenarioPrefetcher`, whose worker builds them on the other core while
+the simulation steps. Maps travel as their pool index and are taken from the local map cache, so only
+the agents cross the process boundary. A scenario that is not ready when it is needed is built locally
+(never waited for): the prefetcher can make a run faster, never different.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import Future
+
+from marl_evo.config import EnvConfig
+from marl_evo.world.scenario import Scenario, build_scenario, cached_map
+
+CHUNK = 32
+"""Scenarios built per worker task (fewer, larger messages between the processes)."""
+
+_Transport = tuple  # (seed, agents, key, map_index): a scenario without its config and map
+
+
+def build_for_transport(config: EnvConfig, seeds: Sequence[int], pedestrian_controller: str | None,
+                        map_pool: int) -> list[_Transport]:
+    """The scenarios of ``seeds``, without their config and map (run in the worker)."""
+    out = []
+    for seed in seeds:
+        s = build_scenario(config, int(seed), pedestrian_controller=pedestrian_controller, map_pool=map_pool)
+        out.append((s.seed, s.agents, s.key, s.map_index))
+    return out
+
+
+class ScenarioPrefetcher:
+    """Builds the scenarios of scheduled seeds in one worker process; `take` collects them.
+
+    Args:
+        pedestrian_controller: as for `build_scenario`.
+        map_pool: the number of cached maps per config (a pool is required: maps are not shipped).
+        ahead: at most this many scheduled scenarios are kept (older unclaimed ones are dropped).
+    """
+
+    def __init__(self, pedestrian_controller: str | None, map_pool: int, ahead: int = 1024) -> None:
+        if not map_pool:
+            raise ValueError("ScenarioPrefetcher needs a map pool (maps are taken from the local cache)")
+        from marl_evo.executors import process_pool
+
+        self.pedestrian_controller = pedestrian_controller
+        self.map_pool = int(map_pool)
+        self.ahead = int(ahead)
+        self._pool = process_pool(1)
+        self._pending: list[tuple[EnvConfig, int, Future]] = []  # config, last position, task
+        self._position: dict[int, int] = {}  # seed -> its place in the scheduled order
+        self._scheduled = 0
+        self._ready: dict[tuple[EnvConfig, int], _Transport] = {}
+        self.hits = 0
+        self.misses = 0
+
+    def schedule(self, config: EnvConfig, seeds: Sequence[int]) -> None:
+        """Start building the scenarios of ``seeds`` (in this order) under ``config``."""
+        seeds = [int(s) for s in seeds]
+        for seed in seeds:
+            self._position[seed] = self._scheduled
+            self._scheduled += 1
+        for start in range(0, len(seeds), CHUNK):
+            chunk = seeds[start : start + CHUNK]
+            future = self._pool.submit(build_for_transport, config, chunk, self.pedestrian_controller, self.map_pool)
+            self._pending.append((config, self._position[chunk[-1]], future))
+
+    def take(self, config: EnvConfig, seed: int) -> Scenario | None:
+        """The scenario of (config, seed) if the worker has built it, else None (build it yourself)."""
+        self._collect()
+        item = self._ready.pop((config, int(seed)), None)
+        position = self._position.pop(int(seed), None)
+        if item is None:
+            self.misses += 1
+            if position is not None:  # the worker is behind: drop its queued work that is already passed
+                self._pending = [p for p in self._pending if p[1] > position or not p[2].cancel()]
+            return None
+        self.hits += 1
+        seed_, agents, key, map_index = item
+        return Scenario(config, seed_, cached_map(config, map_index), agents, key, map_index)
+
+    def _collect(self) -> None:
+        still = []
+        for config, last, future in self._pending:
+            if not future.done():
+                still.append((config, last, future))
+                continue
+            try:
+                items = future.result()
+            except Exception:  # noqa: BLE001 - a lost chunk only means those scenarios are built locally
+                continue
+            for item in items:
+                self._ready[(config, item[0])] = item
+        self._pending = still
+        while len(self._ready) > self.ahead:  # drop the oldest unclaimed (e.g. after a state restore)
+            self._ready.pop(next(iter(self._ready)))
+        while len(self._position) > 4 * self.ahead:
+            self._position.pop(next(iter(self._position)))
+
+    def close(self) -> None:
+        """Stop the worker (pending work is dropped)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pending = []
+        self._ready = {}
+        self._position = {}
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
