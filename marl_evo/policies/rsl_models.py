@@ -255,8 +255,13 @@ class LidarNetwork(nn.Module):
     Features, all with fixed scales so that no running normalisation is needed: the lidar min-pooled
     into ``lidar_bins`` sectors, divided by ``lidar_range``; the goal as (distance / 10, unit
     vector); own speed / preferred speed, preferred speed, radius; each neighbour slot as position / 5,
-    relative velocity / 2, radius, clearance / 5 and its mask. An MLP maps them to the output.
+    relative velocity / 2, radius, clearance / 5 and its mask. With ``approach_features`` each slot also
+    gets the closest approach if both keep their velocities and if the agent stopped (time / 5,
+    clearance / 5, within ``APPROACH_HORIZON`` seconds): what a constant-velocity predictor sees, given
+    to the network rather than left for it to learn. An MLP maps them to the output.
     """
+
+    APPROACH_HORIZON = 5.0
 
     def __init__(
         self,
@@ -267,6 +272,7 @@ class LidarNetwork(nn.Module):
         lidar_range: float = 6.0,
         hidden_dims: Sequence[int] = (256, 256),
         activation: str = "elu",
+        approach_features: bool = False,
     ) -> None:
         super().__init__()
         rest = input_dim - lidar_beams - 5
@@ -282,7 +288,9 @@ class LidarNetwork(nn.Module):
         self.lidar_range = float(lidar_range)
         scale = torch.tensor([1 / 5, 1 / 5, 1 / 2, 1 / 2, 1.0, 1 / 5, 1.0])
         self.register_buffer("neighbour_scale", scale)
-        features = self.lidar_bins + 3 + 3 + NEIGHBOUR_FEATURES * self.layout.max_neighbours
+        self.approach_features = bool(approach_features)
+        per_slot = NEIGHBOUR_FEATURES + (4 if self.approach_features else 0)
+        features = self.lidar_bins + 3 + 3 + per_slot * self.layout.max_neighbours
         self.mlp = MLP(features, output_dim, list(hidden_dims), activation)
 
     @property
@@ -299,8 +307,25 @@ class LidarNetwork(nn.Module):
         own = x[:, lay.self_state]
         v_pref = own[:, 1:2]
         own = torch.cat([own[:, :1] / v_pref.clamp_min(1e-6), v_pref, own[:, 2:3]], dim=-1)
-        neigh = x[:, lay.neighbours].reshape(b, -1, NEIGHBOUR_FEATURES) * self.neighbour_scale
+        raw = x[:, lay.neighbours].reshape(b, -1, NEIGHBOUR_FEATURES)
+        neigh = raw * self.neighbour_scale
+        if self.approach_features:
+            neigh = torch.cat([neigh, self._approach(raw, x[:, lay.self_state])], dim=-1)
         return torch.cat([lidar, (dist / 10.0).clamp(max=3.0), unit, own, neigh.reshape(b, -1)], dim=-1)
+
+    def _approach(self, raw: Tensor, own: Tensor) -> Tensor:
+        """[B, slots, 4]: (time, clearance) of the closest approach for the relative velocity as observed
+        and for a standing agent (the neighbour's own velocity; the agent moves along its heading)."""
+        rel_pos, rel_vel, radius, mask = raw[..., 0:2], raw[..., 2:4], raw[..., 4], raw[..., 6]
+        own_vel = torch.stack([own[:, 0], torch.zeros_like(own[:, 0])], dim=-1)[:, None, :]
+        reach = radius + own[:, 2:3]
+        out = []
+        for vel in (rel_vel, rel_vel + own_vel):
+            speed2 = (vel * vel).sum(-1).clamp_min(1e-6)
+            t = (-(rel_pos * vel).sum(-1) / speed2).clamp(0.0, self.APPROACH_HORIZON)
+            gap = (rel_pos + vel * t[..., None]).norm(dim=-1) - reach
+            out += [t / self.APPROACH_HORIZON, (gap / 5.0).clamp(-1.0, 2.0)]
+        return torch.stack(out, dim=-1) * mask[..., None]
 
     def forward(self, x: Tensor) -> Tensor:
         return self.mlp(self.features(x))
@@ -320,6 +345,7 @@ class LidarModel(MLPModel):
         lidar_range: float = 6.0,
         hidden_dims: Sequence[int] = (256, 256),
         activation: str = "elu",
+        approach_features: bool = False,
         distribution_cfg: dict | None = None,
     ) -> None:
         super().__init__(
@@ -335,6 +361,7 @@ class LidarModel(MLPModel):
                 "lidar_range": lidar_range,
                 "hidden_dims": list(hidden_dims),
                 "activation": activation,
+                "approach_features": approach_features,
             },
             distribution_cfg=distribution_cfg,
         )

@@ -13,6 +13,7 @@ from marl_evo.policies.rsl_models import (
     GA3CActor,
     GA3CCritic,
     LidarModel,
+    LidarNetwork,
     decode_actions,
     decode_continuous,
     decode_discrete,
@@ -85,6 +86,22 @@ def test_lidar_model_shapes_and_checks():
         LidarModel(_obs(40), groups, "critic", 1, lidar_beams=36)
     with pytest.raises(ValueError, match="must divide"):
         LidarModel(obs, groups, "critic", 1, lidar_beams=36, lidar_bins=7)
+
+
+def test_approach_features_are_the_constant_velocity_closest_approach():
+    net = LidarNetwork(36 + 5 + 7 * 2, 2, lidar_beams=36, lidar_bins=12, approach_features=True)
+    x = torch.zeros(1, 36 + 5 + 14)
+    x[0, 36:38] = torch.tensor([5.0, 0.0])  # goal 5 m ahead
+    x[0, 38:41] = torch.tensor([1.0, 1.0, 0.5])  # own speed 1 m/s, preferred 1 m/s, radius 0.5 m
+    # slot 0: 3 m ahead, 1 m to the left, closing at 2 m/s (it walks at 1 m/s towards us); slot 1: empty
+    x[0, 41:48] = torch.tensor([3.0, 1.0, -2.0, 0.0, 0.3, 2.2, 1.0])
+    feats = net._approach(x[:, 41:].reshape(1, 2, 7), x[:, 38:41])[0]
+    reach = 0.5 + 0.3
+    # as observed: closest after 1.5 s at 1 m (the lateral offset); standing still: after 3 s, also 1 m
+    assert feats[0].tolist() == pytest.approx([1.5 / 5, (1.0 - reach) / 5, 3.0 / 5, (1.0 - reach) / 5])
+    assert feats[1].tolist() == [0.0] * 4  # masked
+    assert net.features(x).shape == (1, 12 + 6 + 2 * (7 + 4))
+    assert LidarNetwork(36 + 5 + 14, 2, lidar_beams=36, lidar_bins=12).features(x).shape == (1, 12 + 6 + 2 * 7)
 
 
 def test_action_codes():
