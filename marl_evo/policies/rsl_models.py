@@ -22,6 +22,7 @@ Action codes (shared by `marl_evo.vec_env.CrowdVecEnv` and the policy registry):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -258,10 +259,17 @@ class LidarNetwork(nn.Module):
     relative velocity / 2, radius, clearance / 5 and its mask. With ``approach_features`` each slot also
     gets the closest approach if both keep their velocities and if the agent stopped (time / 5,
     clearance / 5, within ``APPROACH_HORIZON`` seconds): what a constant-velocity predictor sees, given
-    to the network rather than left for it to learn. An MLP maps them to the output.
+    to the network rather than left for it to learn. With ``velocity_obstacle_features``, for each of
+    a fixed set of candidate velocities (`VO_HEADINGS` headings in the agent's frame x `VO_SPEEDS`
+    fractions of the preferred speed, and standing still) the smallest clearance to any neighbour over
+    the next `VO_HORIZON` seconds if the agent moved at that velocity and the neighbours kept theirs
+    (a velocity-obstacle map; clearance / 2, clipped to [-1, 1]). An MLP maps them to the output.
     """
 
     APPROACH_HORIZON = 5.0
+    VO_HORIZON = 2.5
+    VO_HEADINGS = 16
+    VO_SPEEDS = (1 / 3, 2 / 3, 1.0)
 
     def __init__(
         self,
@@ -273,6 +281,7 @@ class LidarNetwork(nn.Module):
         hidden_dims: Sequence[int] = (256, 256),
         activation: str = "elu",
         approach_features: bool = False,
+        velocity_obstacle_features: bool = False,
     ) -> None:
         super().__init__()
         rest = input_dim - lidar_beams - 5
@@ -291,6 +300,14 @@ class LidarNetwork(nn.Module):
         self.approach_features = bool(approach_features)
         per_slot = NEIGHBOUR_FEATURES + (4 if self.approach_features else 0)
         features = self.lidar_bins + 3 + 3 + per_slot * self.layout.max_neighbours
+        self.velocity_obstacle_features = bool(velocity_obstacle_features)
+        if self.velocity_obstacle_features:
+            angle = torch.arange(self.VO_HEADINGS) * (2 * math.pi / self.VO_HEADINGS)
+            unit = torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
+            fractions = torch.tensor(self.VO_SPEEDS, dtype=torch.float32)
+            candidates = torch.cat([torch.zeros(1, 2), (fractions[:, None, None] * unit).reshape(-1, 2)])
+            self.register_buffer("vo_candidates", candidates, persistent=False)  # [C, 2] x v_pref
+            features += len(candidates)
         self.mlp = MLP(features, output_dim, list(hidden_dims), activation)
 
     @property
@@ -311,7 +328,25 @@ class LidarNetwork(nn.Module):
         neigh = raw * self.neighbour_scale
         if self.approach_features:
             neigh = torch.cat([neigh, self._approach(raw, x[:, lay.self_state])], dim=-1)
-        return torch.cat([lidar, (dist / 10.0).clamp(max=3.0), unit, own, neigh.reshape(b, -1)], dim=-1)
+        parts = [lidar, (dist / 10.0).clamp(max=3.0), unit, own, neigh.reshape(b, -1)]
+        if self.velocity_obstacle_features:
+            parts.append(self._velocity_obstacles(raw, x[:, lay.self_state]))
+        return torch.cat(parts, dim=-1)
+
+    def _velocity_obstacles(self, raw: Tensor, own: Tensor) -> Tensor:
+        """[B, C]: for each candidate velocity, the smallest clearance to any neighbour within the horizon
+        (neighbours at their observed velocities), / 2 and clipped to [-1, 1]; 1 with no neighbour."""
+        rel_pos, rel_vel, radius, mask = raw[..., 0:2], raw[..., 2:4], raw[..., 4], raw[..., 6]
+        own_vel = torch.stack([own[:, 0], torch.zeros_like(own[:, 0])], dim=-1)[:, None, :]
+        their_vel = rel_vel + own_vel  # [B, S, 2], the agent's frame
+        mine = self.vo_candidates[None] * own[:, 1, None, None]  # [B, C, 2]
+        w = their_vel[:, None, :, :] - mine[:, :, None, :]  # [B, C, S, 2] relative velocity
+        p = rel_pos[:, None, :, :]
+        speed2 = (w * w).sum(-1).clamp_min(1e-6)
+        t = (-(p * w).sum(-1) / speed2).clamp(0.0, self.VO_HORIZON)
+        gap = (p + w * t[..., None]).norm(dim=-1) - (radius + own[:, 2:3])[:, None, :]
+        gap = torch.where(mask[:, None, :] > 0, gap, torch.full_like(gap, 2.0))
+        return (gap.amin(dim=-1) / 2.0).clamp(-1.0, 1.0)
 
     def _approach(self, raw: Tensor, own: Tensor) -> Tensor:
         """[B, slots, 4]: (time, clearance) of the closest approach for the relative velocity as observed
@@ -346,6 +381,7 @@ class LidarModel(MLPModel):
         hidden_dims: Sequence[int] = (256, 256),
         activation: str = "elu",
         approach_features: bool = False,
+        velocity_obstacle_features: bool = False,
         distribution_cfg: dict | None = None,
     ) -> None:
         super().__init__(
@@ -362,6 +398,7 @@ class LidarModel(MLPModel):
                 "hidden_dims": list(hidden_dims),
                 "activation": activation,
                 "approach_features": approach_features,
+                "velocity_obstacle_features": velocity_obstacle_features,
             },
             distribution_cfg=distribution_cfg,
         )

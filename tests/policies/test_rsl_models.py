@@ -104,6 +104,23 @@ def test_approach_features_are_the_constant_velocity_closest_approach():
     assert LidarNetwork(36 + 5 + 14, 2, lidar_beams=36, lidar_bins=12).features(x).shape == (1, 12 + 6 + 2 * 7)
 
 
+def test_velocity_obstacle_features_mark_the_velocities_that_hit_a_neighbour():
+    net = LidarNetwork(36 + 5 + 7 * 2, 2, lidar_beams=36, lidar_bins=12, velocity_obstacle_features=True)
+    x = torch.zeros(1, 36 + 5 + 14)
+    x[0, 38:41] = torch.tensor([0.0, 1.0, 0.5])  # standing, preferred speed 1 m/s, radius 0.5 m
+    x[0, 41:48] = torch.tensor([2.0, 0.0, 0.0, 0.0, 0.3, 1.2, 1.0])  # a standing neighbour 2 m straight ahead
+    vo = net._velocity_obstacles(x[:, 41:].reshape(1, 2, 7), x[:, 38:41])[0]
+    assert len(vo) == 1 + net.VO_HEADINGS * len(net.VO_SPEEDS)
+    assert vo[0].item() == pytest.approx((2.0 - 0.8) / 2)  # standing still keeps the 1.2 m clearance
+    full = vo[1 + 2 * net.VO_HEADINGS :]  # full speed, headings 0, 22.5, ... degrees
+    assert full[0].item() == pytest.approx(-0.8 / 2)  # straight ahead passes through it
+    assert full[net.VO_HEADINGS // 2].item() == pytest.approx(0.6)  # straight back: it stays 1.2 m away
+    assert (full[1:4] > full[0]).all()  # turning away helps
+    x[0, 47] = 0.0  # no neighbour: every velocity is free
+    assert (net._velocity_obstacles(x[:, 41:].reshape(1, 2, 7), x[:, 38:41]) == 1.0).all()
+    assert net.features(x).shape == (1, 12 + 6 + 2 * 7 + len(vo))
+
+
 def test_action_codes():
     np.testing.assert_allclose(decode_discrete(np.array([0, 6, 10]), np.array([2.0, 1.0, 1.0])),
                                GA3C_ACTIONS[[0, 6, 10]] * [[2.0, 1], [1.0, 1], [1.0, 1]])
