@@ -3,7 +3,8 @@
 Both run the paper's hardest training config (4 rooms, 18 pedestrians at 2 m/s, policy 0.8, 360
 beams) with random robot actions drawn before timing. "step" figures time the step and the robot's
 observation; "with resets" figures include starting new episodes when they end (the batched core
-then draws maps from a pool of 64, as training does).
+then draws maps from a pool of 64, as training does). "scenario drawing" times starting one episode
+alone (maps from a warm pool).
 """
 
 from __future__ import annotations
@@ -15,10 +16,17 @@ import numpy as np
 from marl_evo.config import paper_ranges
 from marl_evo.crowd_env import ROBOT_NAME, CrowdNavParallelEnv
 from marl_evo.simulation import CrowdSimulation
+from marl_evo.world.scenario import build_scenario
 
 
 def _hardest():
     return paper_ranges().hardest()
+
+
+def _open_arena():
+    from marl_evo.bench.learning import ARENA
+
+    return ARENA
 
 
 def pettingzoo_steps_per_second(steps: int) -> tuple[float, float]:
@@ -67,6 +75,16 @@ def batched_steps_per_second(num_envs: int, steps: int) -> tuple[float, float]:
     return num_envs * steps / step_time, num_envs * steps / (step_time + reset_time)
 
 
+def scenario_ms(config, count: int) -> float:
+    """Milliseconds to draw one episode's scenario (map from a warm pool of 64, agents and their plans)."""
+    for seed in range(64):
+        build_scenario(config, seed, map_pool=64)  # fill the map cache
+    t0 = time.perf_counter()
+    for seed in range(1000, 1000 + count):
+        build_scenario(config, seed, map_pool=64)
+    return (time.perf_counter() - t0) / count * 1e3
+
+
 def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     pz_steps = 200 if quick else 1500
     batch_steps = 30 if quick else 300
@@ -80,4 +98,6 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
         ("batched core E=1, step + robot observation", b1, "env-steps/s"),
         ("batched core E=64, step + robot observation", b64, "env-steps/s"),
         ("batched core E=64, with auto-resets (map pool 64)", b64_reset, "env-steps/s"),
+        ("scenario drawing, hardest config (18 pedestrians, map from the pool)", scenario_ms(_hardest(), 20 if quick else 200), "ms"),
+        ("scenario drawing, 12 m square, 10 linear walkers (the learning rows' setting)", scenario_ms(_open_arena(), 20 if quick else 200), "ms"),
     ]
