@@ -313,6 +313,11 @@ class CrowdVecEnv(VecEnv):
             self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
         self._observe()
 
+    @property
+    def prefetcher(self) -> ScenarioPrefetcher | None:
+        """The scenario prefetcher (None when prefetching is off)."""
+        return self._prefetcher
+
     def close(self) -> None:
         """Stop the scenario prefetcher's worker, if any."""
         if self._prefetcher is not None:

@@ -55,10 +55,8 @@ def _runner(num_envs: int, steps: int, observation: str = "full", actions: str =
 def _time_learn(runner, iterations: int) -> float:
     with contextlib.redirect_stdout(io.StringIO()):
         runner.learn(1)  # warm-up: map building, first allocations
-        prefetcher = runner.env._prefetcher
-        if prefetcher is not None:  # and the worker started (in a long run it is ahead all along)
-            for _, _, future in list(prefetcher._pending):
-                future.result(timeout=60)
+        if runner.env.prefetcher is not None:  # and the worker started (in a long run it is ahead all along)
+            runner.env.prefetcher.wait(timeout=60)
         t0 = time.perf_counter()
         runner.learn(iterations)
     return time.perf_counter() - t0

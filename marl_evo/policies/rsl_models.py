@@ -250,6 +250,15 @@ class GA3CCritic(MLPModel):
 
 
 # ------------------------------------------------------------------------------------ from scratch
+def closest_approach(px: Tensor, py: Tensor, wx: Tensor, wy: Tensor, horizon: float) -> tuple[Tensor, Tensor]:
+    """(time in [0, horizon], centre distance) of the closest approach of a point at (px, py) moving at
+    (wx, wy) relative to the origin; x and y kept apart (three times faster than [..., 2] tensors)."""
+    speed2 = (wx * wx + wy * wy).clamp_min(1e-6)
+    t = (-(px * wx + py * wy) / speed2).clamp(0.0, horizon)
+    dx, dy = px + wx * t, py + wy * t
+    return t, torch.sqrt(dx * dx + dy * dy)
+
+
 class LidarNetwork(nn.Module):
     """A small network on the "full" observation (see `marl_evo.sensors.observation.FullLayout`).
 
@@ -336,17 +345,14 @@ class LidarNetwork(nn.Module):
     def _velocity_obstacles(self, raw: Tensor, own: Tensor) -> Tensor:
         """[B, C]: for each candidate velocity, the smallest clearance to any neighbour within the horizon
         (neighbours at their observed velocities), / 2 and clipped to [-1, 1]; 1 with no neighbour."""
-        # x and y kept apart ([B, C, S] each): three times faster than [..., 2] tensors and norms
         px, py = raw[..., 0][:, None, :], raw[..., 1][:, None, :]
         their_x = (raw[..., 2] + own[:, 0:1])[:, None, :]  # relative + own velocity (along the heading)
         their_y = raw[..., 3][:, None, :]
         v_pref = own[:, 1, None, None]
         wx = their_x - self.vo_candidates[:, 0][None, :, None] * v_pref  # [B, C, S] relative velocity
         wy = their_y - self.vo_candidates[:, 1][None, :, None] * v_pref
-        speed2 = (wx * wx + wy * wy).clamp_min(1e-6)
-        t = (-(px * wx + py * wy) / speed2).clamp(0.0, self.VO_HORIZON)
-        dx, dy = px + wx * t, py + wy * t
-        gap = torch.sqrt(dx * dx + dy * dy) - (raw[..., 4] + own[:, 2:3])[:, None, :]
+        _, distance = closest_approach(px, py, wx, wy, self.VO_HORIZON)
+        gap = distance - (raw[..., 4] + own[:, 2:3])[:, None, :]
         gap = torch.where(raw[..., 6][:, None, :] > 0, gap, torch.full_like(gap, 2.0))
         return (gap.amin(dim=-1) / 2.0).clamp(-1.0, 1.0)
 
@@ -357,11 +363,8 @@ class LidarNetwork(nn.Module):
         reach = raw[..., 4] + own[:, 2:3]
         out = []
         for wx in (vx, vx + own[:, 0:1]):  # as observed; standing (the agent moves along its heading)
-            speed2 = (wx * wx + vy * vy).clamp_min(1e-6)
-            t = (-(px * wx + py * vy) / speed2).clamp(0.0, self.APPROACH_HORIZON)
-            dx, dy = px + wx * t, py + vy * t
-            gap = torch.sqrt(dx * dx + dy * dy) - reach
-            out += [t / self.APPROACH_HORIZON, (gap / 5.0).clamp(-1.0, 2.0)]
+            t, distance = closest_approach(px, py, wx, vy, self.APPROACH_HORIZON)
+            out += [t / self.APPROACH_HORIZON, ((distance - reach) / 5.0).clamp(-1.0, 2.0)]
         mask = raw[..., 6]
         return torch.stack(out, dim=-1) * mask[..., None]
 

@@ -100,6 +100,11 @@ class ScenarioPrefetcher:
         while len(self._position) > 4 * self.ahead:
             self._position.pop(next(iter(self._position)))
 
+    def wait(self, timeout: float | None = None) -> None:
+        """Block until the worker has built everything scheduled so far (for benchmarks and tests)."""
+        for _, _, future in list(self._pending):
+            future.result(timeout=timeout)
+
     def close(self) -> None:
         """Stop the worker (pending work is dropped)."""
         self._pool.shutdown(wait=False, cancel_futures=True)

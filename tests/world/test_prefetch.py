@@ -40,8 +40,7 @@ def test_worker_scenarios_equal_local_ones():
     try:
         seeds = [3, 11, 2**40 + 5]
         pf.schedule(TINY, seeds)
-        for _, _, future in pf._pending:
-            future.result(timeout=120)  # wait for the worker here; in use nothing ever waits
+        pf.wait(timeout=120)  # wait for the worker here; in use nothing ever waits
         for seed in seeds:
             got = pf.take(TINY, seed)
             assert got is not None and same_scenario(got, build_scenario(TINY, seed, map_pool=4))
@@ -60,8 +59,7 @@ def test_needs_a_map_pool():
 def rollout(prefetch: bool, steps: int = 40, restore_at: int | None = None):
     env = CrowdVecEnv(TINY, 4, seed=5, map_pool=4, prefetch=prefetch)
     if prefetch:  # let the worker finish what it was given, so that episodes do come from it
-        for _, _, future in env._prefetcher._pending:
-            future.result(timeout=120)
+        env.prefetcher.wait(timeout=120)
     gen = torch.Generator().manual_seed(0)
     out = []
     try:
@@ -73,7 +71,7 @@ def rollout(prefetch: bool, steps: int = 40, restore_at: int | None = None):
                 env.set_state(state)
             obs, rew, done, _ = env.step(torch.rand(4, 2, generator=gen) * 2 - 1)
             out.append((obs["policy"].clone(), rew.clone(), done.clone()))
-        hits = env._prefetcher.hits if env._prefetcher is not None else 0
+        hits = env.prefetcher.hits if env.prefetcher is not None else 0
     finally:
         env.close()
     return out, hits
