@@ -1,0 +1,344 @@
+"""The gap waypoint planner (the paper's appendix "Local Waypoint Planner", after Xu et al.'s Potential Gap).
+
+It reads one 360-degree scan per agent (ranges [M, B], beam b at angle 2 pi b / B in the agent's frame,
+counter-clockwise from straight ahead, capped at ``max_range``) and the global plan goal in the same
+frame, and returns a local waypoint. Steps, per scan:
+
+1. Raw gaps. *Swept*: a run of max-range beams whose bounding scan points (the last hit before the run
+   and the first after it) are more than 2 r apart. *Radial*: a jump in range between two neighbouring
+   hit beams larger than 2 r (r: the agent's radius).
+2. Simplified gaps. A radial gap that opens (range jumps up going counter-clockwise) is merged with a
+   later gap that closes (a radial jump down, or the end of a swept gap; or an opening swept gap with a
+   later closing radial one) when every beam between them reaches at least 2 r beyond both near sides
+   and the two near sides are more than 2 r apart: a doorway or corridor seen at an angle becomes one
+   swept gap with good visibility. A radial gap left alone is turned into a swept-like gap: its far side
+   becomes the scan point nearest its near side within a quarter turn behind it (the narrowest passage
+   past that edge), and it is dropped if that passage is not wider than 2 r.
+3. Manipulated gaps. Gaps wider than ``reduce_angle`` are narrowed to ``reduce_angle`` around the goal's
+   direction; then each side point moves ``inflation`` x r along the gap's chord towards the other
+   (sides inflated by the radius, for line of sight through the gap); a gap whose sides cross is dropped.
+4. A waypoint in every gap: the goal itself when it is in sight (its distance, plus r, below every
+   range in the beams it subtends); else the point of the chord in the goal's direction when that
+   direction lies inside the gap, otherwise the inflated side nearest the goal's direction (biased to
+   the goal's side), moved r beyond the chord.
+5. Selection: the waypoint of least cost = its distance to the goal + ``obstacle_weight`` x
+   exp(-(clearance - r) / ``obstacle_scale``), clearance being its distance to the nearest scan hit.
+
+When the goal is in sight it is the waypoint (whatever the gaps); when no gap survives and the goal is
+not in sight, the goal is returned and ``found`` is False. The kernel is compiled (numba), one scan
+after the other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["GAP_MERGED", "GAP_RADIAL", "GAP_SWEPT", "Gaps", "find_gaps", "gap_waypoints"]
+
+GAP_SWEPT = 0
+GAP_RADIAL = 1
+GAP_MERGED = 2
+MAX_GAPS = 64
+"""Gaps kept per scan (the rest are ignored)."""
+
+
+@dataclass(frozen=True)
+class Gaps:
+    """The manipulated gaps of M scans (padded to G per scan) and the chosen waypoints.
+
+    ``side_a`` / ``side_b`` [M, G, 2]: the inflated side points in the agent's frame (a: the clockwise
+    side); ``beams`` [M, G, 2]: the beam indices of the sides before inflation (b may exceed B - 1: it
+    wraps); ``kind`` [M, G]: GAP_SWEPT, GAP_RADIAL or GAP_MERGED; ``waypoint`` [M, G, 2] and ``cost``
+    [M, G] (inf where the gap was dropped); ``count`` [M]: gaps found; ``waypoints`` [M, 2]: the
+    selected waypoint; ``found`` [M]: a gap was selected or the goal is in sight; ``goal_visible`` [M].
+    """
+
+    count: np.ndarray
+    side_a: np.ndarray
+    side_b: np.ndarray
+    beams: np.ndarray
+    kind: np.ndarray
+    waypoint: np.ndarray
+    cost: np.ndarray
+    waypoints: np.ndarray
+    found: np.ndarray
+    goal_visible: np.ndarray
+
+    def valid(self) -> np.ndarray:
+        """bool [M, G]: the gap exists and was not dropped."""
+        return np.isfinite(self.cost)
+
+
+@njit(cache=True)
+def _point(ranges, u, step):
+    b = u % len(ranges)
+    a = u * step
+    return ranges[b] * math.cos(a), ranges[b] * math.sin(a)
+
+
+@njit(cache=True)
+def _dist(ranges, u, v, step):
+    ax, ay = _point(ranges, u, step)
+    bx, by = _point(ranges, v, step)
+    return math.hypot(ax - bx, ay - by)
+
+
+@njit(cache=True)
+def _wrap(a):
+    return math.pi - ((math.pi - a) % (2.0 * math.pi))
+
+
+@njit(cache=True)
+def _raw_gaps(ranges, max_range, r, ga, gb, gk):
+    """Raw gaps of one scan into ga, gb (unwrapped beam indices), gk (kind); -1 if every beam is free."""
+    n = len(ranges)
+    step = 2.0 * math.pi / n
+    s0 = int(np.argmin(ranges))  # the nearest hit: never inside a gap, so no gap wraps past the start
+    if ranges[s0] >= max_range - 1e-6:
+        return -1
+    count = 0
+    start = -1
+    for u in range(s0 + 1, s0 + n + 1):
+        fc = ranges[u % n] >= max_range - 1e-6
+        fp = ranges[(u - 1) % n] >= max_range - 1e-6
+        if count >= len(ga):
+            break
+        if fc and not fp:
+            start = u - 1
+        elif fp and not fc:
+            if _dist(ranges, start, u, step) > 2.0 * r:
+                ga[count], gb[count], gk[count] = start, u, 0
+                count += 1
+        elif not fp and not fc and abs(ranges[u % n] - ranges[(u - 1) % n]) > 2.0 * r:
+            ga[count], gb[count], gk[count] = u - 1, u, 1
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def _merge(ranges, r, ga, gb, gk, count):
+    """Radial gaps merged with later closing gaps into swept ones, in place; the new count."""
+    n = len(ranges)
+    step = 2.0 * math.pi / n
+    top = 0
+    for i in range(count):
+        a, b, k = ga[i], gb[i], gk[i]
+        closing = k != 1 or ranges[a % n] > ranges[b % n]
+        best = -1
+        if closing:
+            for j in range(top - 1, -1, -1):
+                sa, sk = ga[j], gk[j]
+                if b - sa >= n // 2:
+                    break
+                opening = sk != 1 or ranges[sa % n] < ranges[gb[j] % n]
+                if not opening or (sk != 1 and k != 1):
+                    continue
+                near = max(ranges[sa % n], ranges[b % n])
+                low = np.inf
+                for u in range(sa + 1, b):
+                    low = min(low, ranges[u % n])
+                if low >= near + 2.0 * r and _dist(ranges, sa, b, step) > 2.0 * r:
+                    best = j
+        if best >= 0:
+            gb[best], gk[best] = b, 2
+            top = best + 1
+        else:
+            ga[top], gb[top], gk[top] = a, b, k
+            top += 1
+    return top
+
+
+@njit(cache=True)
+def _visible(ranges, gx, gy, r):
+    """The point (gx, gy) is in sight for a disc of radius r: every beam it subtends reaches beyond it."""
+    n = len(ranges)
+    d = math.hypot(gx, gy)
+    if d <= r:
+        return True
+    step = 2.0 * math.pi / n
+    half = math.asin(min(1.0, r / d)) + step
+    centre = math.atan2(gy, gx)
+    lo = int(math.floor((centre - half) / step))
+    hi = int(math.ceil((centre + half) / step))
+    for u in range(lo, hi + 1):
+        if ranges[u % n] < d + r:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_weight, obstacle_scale,
+               ga, gb, gk, out_a, out_b, out_wp, out_cost):
+    """One scan: gaps, their waypoints and costs into the out arrays; returns (count, best, visible)."""
+    n = len(ranges)
+    step = 2.0 * math.pi / n
+    visible = _visible(ranges, gx, gy, r)
+    count = _raw_gaps(ranges, max_range, r, ga, gb, gk)
+    goal_angle = math.atan2(gy, gx)
+    if count < 0:  # every beam free: one gap all around, centred on the goal
+        count = 1
+        c = int(round(goal_angle / step))
+        ga[0], gb[0], gk[0] = c - n // 2, c + n // 2, 0
+    else:
+        count = _merge(ranges, r, ga, gb, gk, count)
+    best = -1
+    best_cost = np.inf
+    for i in range(count):
+        a, b, k = ga[i], gb[i], gk[i]
+        out_cost[i] = np.inf
+        if k == 1:  # a lone radial gap: its far side becomes the narrowest passage past the near edge
+            opening = ranges[a % n] < ranges[b % n]
+            near = a if opening else b
+            width = np.inf
+            far = near
+            lo = near + 1 if opening else near - n // 4
+            hi = near + n // 4 if opening else near - 1
+            for u in range(lo, hi + 1):
+                d = _dist(ranges, near, u, step)
+                if d < width:
+                    width, far = d, u
+            if width <= 2.0 * r:
+                ga[i], gb[i] = (near, far) if opening else (far, near)
+                continue
+            a, b = (near, far) if opening else (far, near)
+            ga[i], gb[i] = a, b
+        # narrow wide gaps to reduce_angle around the goal's direction
+        theta_a = a * step
+        theta_b = b * step
+        span = theta_b - theta_a
+        g = theta_a + ((goal_angle - theta_a) % (2.0 * math.pi))
+        if span > reduce_angle:
+            half = 0.5 * reduce_angle
+            centre = min(max(g, theta_a + half), theta_b - half)
+            if g > theta_b and (g - theta_b) > (theta_a + 2.0 * math.pi - g):
+                centre = theta_a + half  # the goal is nearer the clockwise side, going round
+            a = int(round((centre - half) / step))
+            b = int(round((centre + half) / step))
+        ax, ay = _point(ranges, a, step)
+        bx, by = _point(ranges, b, step)
+        dx, dy = bx - ax, by - ay
+        w = math.hypot(dx, dy)
+        if w <= 2.0 * r:
+            continue
+        ux, uy = dx / w, dy / w
+        lax, lay = ax + ux * r * inflation, ay + uy * r * inflation
+        lbx, lby = bx - ux * r * inflation, by - uy * r * inflation
+        ta = a * step + _wrap(math.atan2(lay, lax) - a * step)
+        tb = b * step + _wrap(math.atan2(lby, lbx) - b * step)
+        out_a[i, 0], out_a[i, 1] = lax, lay
+        out_b[i, 0], out_b[i, 1] = lbx, lby
+        if tb <= ta:
+            continue
+        nx, ny = uy, -ux  # the chord's normal pointing away from the agent
+        if nx * (lax + lbx) + ny * (lay + lby) < 0.0:
+            nx, ny = -nx, -ny
+        g = ta + ((goal_angle - ta) % (2.0 * math.pi))
+        if visible and g <= tb:
+            px, py = gx, gy
+        else:
+            if g <= tb:  # the chord point in the goal's direction
+                cx, cy = math.cos(g), math.sin(g)
+                den = cx * (lby - lay) - cy * (lbx - lax)
+                t = (lax * (lby - lay) - lay * (lbx - lax)) / den if abs(den) > 1e-12 else 0.0
+                qx, qy = t * cx, t * cy
+            elif (g - tb) < (ta + 2.0 * math.pi - g):
+                qx, qy = lbx, lby
+            else:
+                qx, qy = lax, lay
+            px, py = qx + nx * r, qy + ny * r
+        clearance = np.inf
+        for u in range(n):
+            if ranges[u] < max_range - 1e-6:
+                hx, hy = _point(ranges, u, step)
+                clearance = min(clearance, math.hypot(px - hx, py - hy))
+        cost = math.hypot(px - gx, py - gy)
+        if np.isfinite(clearance):
+            cost += obstacle_weight * math.exp(-(clearance - r) / obstacle_scale)
+        out_wp[i, 0], out_wp[i, 1] = px, py
+        out_cost[i] = cost
+        if cost < best_cost:
+            best, best_cost = i, cost
+    return count, best, visible
+
+
+@njit(cache=True)
+def _plan_all(ranges, max_range, radius, goals, inflation, reduce_angle, obstacle_weight, obstacle_scale,
+              beams, kind, side_a, side_b, wp, cost, count, waypoints, found, visible):
+    m = ranges.shape[0]
+    ga = np.zeros(MAX_GAPS, np.int64)
+    gb = np.zeros(MAX_GAPS, np.int64)
+    gk = np.zeros(MAX_GAPS, np.int64)
+    for i in range(m):
+        c, best, vis = _plan_scan(
+            ranges[i], max_range, radius[i], goals[i, 0], goals[i, 1], inflation, reduce_angle,
+            obstacle_weight, obstacle_scale, ga, gb, gk, side_a[i], side_b[i], wp[i], cost[i],
+        )
+        count[i] = c
+        visible[i] = vis
+        for j in range(c):
+            beams[i, j, 0], beams[i, j, 1], kind[i, j] = ga[j], gb[j], gk[j]
+        if vis:
+            waypoints[i, 0], waypoints[i, 1] = goals[i, 0], goals[i, 1]
+            found[i] = True
+        elif best >= 0:
+            waypoints[i, 0], waypoints[i, 1] = wp[i, best, 0], wp[i, best, 1]
+            found[i] = True
+        else:
+            waypoints[i, 0], waypoints[i, 1] = goals[i, 0], goals[i, 1]
+            found[i] = False
+
+
+def find_gaps(
+    ranges: np.ndarray,
+    goals: np.ndarray,
+    radius: float | np.ndarray,
+    max_range: float,
+    *,
+    inflation: float = 1.2,
+    reduce_angle: float = 0.5 * math.pi,
+    obstacle_weight: float = 1.0,
+    obstacle_scale: float = 0.5,
+) -> Gaps:
+    """Gaps, per-gap waypoints and the selected waypoint of M scans [M, B] for goals [M, 2] (agent frame).
+
+    ``radius``: the agents' radii (a number or [M]); see the module docstring for the rest.
+    """
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    if ranges.ndim != 2 or ranges.shape[1] < 8:
+        raise ValueError(f"find_gaps: ranges must be [M, B] with B >= 8 beams, got shape {ranges.shape}")
+    m = ranges.shape[0]
+    goals = np.ascontiguousarray(goals, dtype=np.float64).reshape(m, 2)
+    radius = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), (m,)))
+    if not (max_range > 0.0 and math.isfinite(max_range)):
+        raise ValueError(f"find_gaps: max_range = {max_range!r}: expected a positive number")
+    g = MAX_GAPS
+    out = {
+        "beams": np.zeros((m, g, 2), np.int64),
+        "kind": np.full((m, g), -1, np.int64),
+        "side_a": np.full((m, g, 2), np.nan),
+        "side_b": np.full((m, g, 2), np.nan),
+        "waypoint": np.full((m, g, 2), np.nan),
+        "cost": np.full((m, g), np.inf),
+        "count": np.zeros(m, np.int64),
+        "waypoints": np.zeros((m, 2)),
+        "found": np.zeros(m, bool),
+        "goal_visible": np.zeros(m, bool),
+    }
+    _plan_all(
+        ranges, float(max_range), radius, goals, float(inflation), float(reduce_angle), float(obstacle_weight),
+        float(obstacle_scale), out["beams"], out["kind"], out["side_a"], out["side_b"], out["waypoint"],
+        out["cost"], out["count"], out["waypoints"], out["found"], out["goal_visible"],
+    )
+    return Gaps(**out)
+
+
+def gap_waypoints(
+    ranges: np.ndarray, goals: np.ndarray, radius: float | np.ndarray, max_range: float, **options: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(waypoints [M, 2], found [M]): `find_gaps`'s selected waypoints (agent frame)."""
+    gaps = find_gaps(ranges, goals, radius, max_range, **options)
+    return gaps.waypoints, gaps.found

@@ -1,0 +1,241 @@
+"""The global planner of the hierarchical navigator: shortest paths on the known map, and the plan goal.
+
+A plan is `Map.shortest_path` on the map's grid inflated by the agent's radius plus ``margin`` (8-connected
+Dijkstra, string-pulled with exact segment checks: the map module's own planner). Controllers see only
+the world state, so the map is rebuilt from an environment's wall segments (the boundary of its free
+space: `map_from_walls`, cached by the walls' bytes, so a map pool is rasterised once per map).
+
+`GlobalPlanner` keeps one plan per driven agent, resampled every ``spacing`` metres, and tracks each
+agent's progress along it, batched over the agents it is asked about. It replans when an episode or a
+goal changes and when the agent strays more than ``corridor`` metres from its plan. The "global plan
+goal" of an agent is the farthest point of its plan ahead of it that is still within ``lookahead``
+metres (straight distance) of it; the local planner turns it into a waypoint.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from marl_evo.maps.base import Map
+from marl_evo.world.state import WorldState
+
+__all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "resample"]
+
+_MAP_CACHE_SIZE = 64
+_maps: OrderedDict[bytes, Map | None] = OrderedDict()
+
+
+def map_from_walls(walls: np.ndarray) -> Map | None:
+    """The `Map` whose free space the wall segments [K, 4] bound (even-odd: rooms with obstacles as
+    holes); None without walls (an open plane: every straight path is free). Cached per wall set."""
+    walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
+    if len(walls) == 0:
+        return None
+    key = walls.tobytes()
+    if key in _maps:
+        _maps.move_to_end(key)
+        return _maps[key]
+    area = shapely.build_area(shapely.multilinestrings(walls.reshape(-1, 2, 2)))
+    world = Map(area, "walls") if area.area > 0.0 and area.geom_type in ("Polygon", "MultiPolygon") else None
+    _maps[key] = world
+    if len(_maps) > _MAP_CACHE_SIZE:
+        _maps.popitem(last=False)
+    return world
+
+
+def polyline_length(path: np.ndarray) -> float:
+    """Length [m] of a polyline [P, 2]."""
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
+
+
+def resample(path: np.ndarray, spacing: float) -> np.ndarray:
+    """Points [Q, 2] every ``spacing`` metres along a polyline [P, 2], both ends included."""
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = cum[-1]
+    if total <= 0.0:
+        return path[:1].copy()
+    s = np.append(np.arange(0.0, total, spacing), total)
+    return np.stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])], axis=1)
+
+
+def _nearest_free_point(world: Map, point: np.ndarray, clearance: float) -> np.ndarray | None:
+    """The centre of the grid cell free with ``clearance`` nearest to ``point`` (None if there is none)."""
+    mask = world.clearance_mask(clearance)
+    cells = np.argwhere(mask)
+    if len(cells) == 0:
+        return None
+    centres = world.cell_centres(cells)
+    return centres[int(np.argmin(np.hypot(centres[:, 0] - point[0], centres[:, 1] - point[1])))]
+
+
+def plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance: float) -> np.ndarray | None:
+    """A short path [P, 2] from ``start`` to ``goal`` keeping ``clearance`` from the walls of ``world``.
+
+    Without a map the path is the straight segment. An end that is itself too close to a wall (an agent
+    pressed against one) is first joined straight to the nearest grid cell free with the clearance.
+    None when the two are not connected for that clearance.
+    """
+    start = np.asarray(start, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal, dtype=np.float64).reshape(2)
+    if world is None:
+        return np.stack([start, goal])
+    ends = np.stack([start, goal])
+    free = world.is_free(ends, clearance)
+    a = start if free[0] else _nearest_free_point(world, start, clearance)
+    b = goal if free[1] else _nearest_free_point(world, goal, clearance)
+    if a is None or b is None:
+        return None
+    path = world.shortest_path(a, b, clearance)
+    if path is None:
+        return None
+    if not free[0]:
+        path = np.concatenate([start[None], path])
+    if not free[1]:
+        path = np.concatenate([path, goal[None]])
+    return path
+
+
+@dataclass
+class _Plan:
+    key: int  # the episode's key
+    goal: tuple[float, float]
+    points: np.ndarray  # [Q, 2] resampled plan (just the goal when there is no path)
+    progress: int  # index of the plan point nearest the agent so far
+    found: bool  # a path exists (False: the plan is the goal alone)
+
+
+class GlobalPlanner:
+    """Plans of many agents on their environments' maps, with progress tracking and plan goals.
+
+    Args:
+        margin: extra clearance [m] over the agent's radius that the plan keeps from walls (the maps are
+            connected for the robot's radius + 0.1 m).
+        lookahead: the plan goal is the farthest plan point within this straight distance [m].
+        corridor: replan when the agent is farther than this [m] from its plan.
+        spacing: distance [m] between resampled plan points.
+        window: how far ahead [m] along the plan the agent's nearest point is searched for each step.
+    """
+
+    def __init__(
+        self, margin: float = 0.1, lookahead: float = 3.0, corridor: float = 1.0, spacing: float = 0.1,
+        window: float = 3.0,
+    ) -> None:
+        for name, value in (("margin", margin), ("lookahead", lookahead), ("corridor", corridor),
+                            ("spacing", spacing), ("window", window)):
+            if not (math.isfinite(value) and value >= 0.0) or (name != "margin" and value <= 0.0):
+                raise ValueError(f"GlobalPlanner {name} = {value!r}: expected a positive number")
+        self.margin = float(margin)
+        self.lookahead = float(lookahead)
+        self.corridor = float(corridor)
+        self.spacing = float(spacing)
+        self.window = max(1, int(round(window / spacing)))
+        self.plans: dict[tuple[int, int], _Plan] = {}
+        self.replans = 0
+
+    def reset(self, envs: np.ndarray) -> None:
+        """Forget the plans of environments ``envs`` (new episodes)."""
+        gone = {int(e) for e in np.asarray(envs).ravel()}
+        for key in [k for k in self.plans if k[0] in gone]:
+            del self.plans[key]
+
+    def _plan(self, state: WorldState, e: int, n: int) -> _Plan:
+        world = map_from_walls(state.walls[e, : state.n_walls[e]])
+        goal = state.goal[e, n]
+        path = plan_path(world, state.pos[e, n], goal, float(state.radius[e, n]) + self.margin)
+        found = path is not None
+        points = resample(path, self.spacing) if found else goal[None].copy()
+        return _Plan(int(state.key[e]), (float(goal[0]), float(goal[1])), points, 0, found)
+
+    def update(self, state: WorldState, mask: np.ndarray) -> np.ndarray:
+        """The plan goals [M, 2] (world frame) of the agents in ``mask`` [E, N] (``np.nonzero`` order),
+        (re)planning where needed."""
+        e_idx, n_idx = np.nonzero(mask)
+        m = len(e_idx)
+        if m == 0:
+            return np.zeros((0, 2))
+        plans = []
+        for e, n in zip(e_idx.tolist(), n_idx.tolist()):
+            plan = self.plans.get((e, n))
+            goal = (float(state.goal[e, n, 0]), float(state.goal[e, n, 1]))
+            if plan is None or plan.key != int(state.key[e]) or plan.goal != goal:
+                plan = self.plans[(e, n)] = self._plan(state, e, n)
+            plans.append(plan)
+        pos = state.pos[e_idx, n_idx]
+        nearest, dist = self._nearest(plans, pos)
+        stray = np.flatnonzero(dist > self.corridor)
+        for i in stray.tolist():
+            e, n = int(e_idx[i]), int(n_idx[i])
+            plans[i] = self.plans[(e, n)] = self._plan(state, e, n)
+            self.replans += 1
+        if len(stray):
+            nearest, dist = self._nearest(plans, pos)
+        for plan, k in zip(plans, nearest.tolist()):
+            plan.progress = k
+        return self._goals(plans, pos, nearest)
+
+    def _padded(self, plans: list[_Plan]) -> tuple[np.ndarray, np.ndarray]:
+        sizes = np.array([len(p.points) for p in plans])
+        pts = np.full((len(plans), int(sizes.max()), 2), np.nan)
+        for i, p in enumerate(plans):
+            pts[i, : sizes[i]] = p.points
+        return pts, sizes
+
+    def _nearest(self, plans: list[_Plan], pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each agent's nearest plan point within the search window ahead of its progress, and the
+        distance [M] from the agent to the plan polyline around it."""
+        pts, sizes = self._padded(plans)
+        progress = np.array([p.progress for p in plans])
+        idx = np.arange(pts.shape[1])[None, :]
+        d = np.hypot(pts[..., 0] - pos[:, 0:1], pts[..., 1] - pos[:, 1:2])
+        ahead = (idx >= progress[:, None]) & (idx <= progress[:, None] + self.window) & (idx < sizes[:, None])
+        nearest = np.argmin(np.where(ahead, d, np.inf), axis=1)
+        rows = np.arange(len(plans))
+        # distance to the two plan segments at the nearest point (the resampled points alone overstate it)
+        lo = np.maximum(nearest - 1, 0)
+        hi = np.minimum(nearest + 1, sizes - 1)
+        seg_dist = np.minimum(
+            _segment_distance(pos, pts[rows, lo], pts[rows, nearest]),
+            _segment_distance(pos, pts[rows, nearest], pts[rows, hi]),
+        )
+        found = np.array([p.found for p in plans])
+        return nearest, np.where(found, seg_dist, 0.0)
+
+    def _goals(self, plans: list[_Plan], pos: np.ndarray, nearest: np.ndarray) -> np.ndarray:
+        pts, sizes = self._padded(plans)
+        idx = np.arange(pts.shape[1])[None, :]
+        d = np.hypot(pts[..., 0] - pos[:, 0:1], pts[..., 1] - pos[:, 1:2])
+        beyond = (idx > nearest[:, None]) & ((d > self.lookahead) | (idx >= sizes[:, None]))
+        first_out = np.where(beyond.any(axis=1), np.argmax(beyond, axis=1), sizes)
+        pick = np.maximum(first_out - 1, nearest)
+        return pts[np.arange(len(plans)), pick]
+
+    def plan_of(self, env: int, agent: int) -> np.ndarray | None:
+        """The current resampled plan [Q, 2] of an agent (None if it has none)."""
+        plan = self.plans.get((int(env), int(agent)))
+        return None if plan is None else plan.points
+
+    def remaining(self, e_idx: np.ndarray, n_idx: np.ndarray) -> np.ndarray:
+        """Plan length [m] still ahead of each agent's progress point."""
+        out = np.zeros(len(e_idx))
+        for i, (e, n) in enumerate(zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist())):
+            plan = self.plans.get((e, n))
+            if plan is not None:
+                out[i] = (len(plan.points) - 1 - plan.progress) * self.spacing
+        return out
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances [M] from points p [M, 2] to segments a [M, 2] -> b [M, 2], row by row."""
+    d = b - a
+    len2 = (d * d).sum(axis=1)
+    t = np.clip(((p - a) * d).sum(axis=1) / np.where(len2 > 0.0, len2, 1.0), 0.0, 1.0)
+    e = p - a - t[:, None] * d
+    return np.hypot(e[:, 0], e[:, 1])
