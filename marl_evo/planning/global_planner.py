@@ -1,7 +1,8 @@
 """The global planner of the hierarchical navigator: shortest paths on the known map, and the plan goal.
 
 A plan is `Map.shortest_path` on the map's grid inflated by the agent's radius plus ``margin`` (8-connected
-Dijkstra, string-pulled with exact segment checks: the map module's own planner). Controllers see only
+Dijkstra, string-pulled with exact segment checks: the map module's own planner), then tightened
+(`tighten`: the string pulled again over points between the grid vertices). Controllers see only
 the world state, so the map is rebuilt from an environment's wall segments (the boundary of its free
 space: `map_from_walls`, cached by the walls' bytes, so a map pool is rasterised once per map).
 
@@ -24,7 +25,7 @@ import shapely
 from marl_evo.maps.base import Map
 from marl_evo.world.state import WorldState
 
-__all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "resample"]
+__all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "resample", "tighten"]
 
 _MAP_CACHE_SIZE = 64
 _maps: OrderedDict[bytes, Map | None] = OrderedDict()
@@ -96,10 +97,32 @@ def plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance:
     path = world.shortest_path(a, b, clearance)
     if path is None:
         return None
+    path = tighten(world, path, clearance)
     if not free[0]:
         path = np.concatenate([start[None], path])
     if not free[1]:
         path = np.concatenate([path, goal[None]])
+    return path
+
+
+def tighten(world: Map, path: np.ndarray, clearance: float, spacing: float = 0.05, passes: int = 2) -> np.ndarray:
+    """A shorter path with the same ends: ``passes`` times, resample every ``spacing`` metres and pull
+    the string (from each kept point, jump to the farthest point in free sight with the clearance).
+
+    `Map.shortest_path` pulls the string over its grid cells' centres, which a conservative grid keeps
+    up to a cell away from a corner; points between them let the path hug the corner within a cell.
+    """
+    for _ in range(passes):
+        dense = resample(path, spacing)
+        out = [dense[0]]
+        i = 0
+        while i < len(dense) - 1:
+            rest = dense[i + 1 :]
+            ok = world.segment_is_free(np.repeat(dense[i][None], len(rest), 0), rest, clearance * 0.999)
+            ahead = np.flatnonzero(ok)
+            i = i + 1 + (int(ahead[-1]) if len(ahead) else 0)
+            out.append(dense[i])
+        path = np.asarray(out)
     return path
 
 
