@@ -162,8 +162,8 @@ def _visible(ranges, gx, gy, r):
     step = 2.0 * math.pi / n
     half = math.asin(min(1.0, r / d)) + step
     centre = math.atan2(gy, gx)
-    lo = int(math.floor((centre - half) / step))
-    hi = int(math.ceil((centre + half) / step))
+    lo = math.floor((centre - half) / step)
+    hi = math.ceil((centre + half) / step)
     for u in range(lo, hi + 1):
         if ranges[u % n] < d + r:
             return False
@@ -181,7 +181,7 @@ def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_w
     goal_angle = math.atan2(gy, gx)
     if count < 0:  # every beam free: one gap all around, centred on the goal
         count = 1
-        c = int(round(goal_angle / step))
+        c = round(goal_angle / step)
         ga[0], gb[0], gk[0] = c - n // 2, c + n // 2, 0
     else:
         count = _merge(ranges, r, ga, gb, gk, count)
@@ -216,8 +216,8 @@ def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_w
             centre = min(max(g, theta_a + half), theta_b - half)
             if g > theta_b and (g - theta_b) > (theta_a + 2.0 * math.pi - g):
                 centre = theta_a + half  # the goal is nearer the clockwise side, going round
-            a = int(round((centre - half) / step))
-            b = int(round((centre + half) / step))
+            a = round((centre - half) / step)
+            b = round((centre + half) / step)
         ax, ay = _point(ranges, a, step)
         bx, by = _point(ranges, b, step)
         dx, dy = bx - ax, by - ay

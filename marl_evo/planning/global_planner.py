@@ -159,7 +159,7 @@ class GlobalPlanner:
         self.lookahead = float(lookahead)
         self.corridor = float(corridor)
         self.spacing = float(spacing)
-        self.window = max(1, int(round(window / spacing)))
+        self.window = max(1, round(window / spacing))
         self.plans: dict[tuple[int, int], _Plan] = {}
         self.replans = 0
 

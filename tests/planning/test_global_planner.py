@@ -10,7 +10,13 @@ from shapely.geometry import box
 
 from marl_evo import EnvConfig
 from marl_evo.maps import Map, generate_map
-from marl_evo.planning.global_planner import GlobalPlanner, map_from_walls, plan_path, polyline_length, resample
+from marl_evo.planning.global_planner import (
+    GlobalPlanner,
+    map_from_walls,
+    plan_path,
+    polyline_length,
+    resample,
+)
 from marl_evo.world.state import WorldState
 
 CLEARANCE = 0.6
