@@ -19,6 +19,22 @@ ROBOT_NAME = "robot_0"
 OBSERVATION_BOUND = 1e4
 """Bound of the unbounded observation entries (positions [m], velocities [m/s]): far beyond any map."""
 STATE_FEATURES = 10  # per agent: x, y, cos, sin, vx, vy, goal x, goal y, radius, present
+_STEP_TERMS = ("goal", "wall", "pedestrian", "progress", "collision")  # `StepScore.terms()`, in infos as term_*
+INFO_KEYS = (
+    "seed",
+    "perfscore",
+    *(f"term_{t}" for t in _STEP_TERMS),
+    "clearance_static",
+    "clearance_dynamic",
+    "episode_perfscore",
+    "episode_wall_collisions",
+    "episode_pedestrian_collisions",
+    "episode_reached_goal",
+    "episode_steps",
+    "episode_done",
+)
+"""The keys of every ``infos[agent]``, at reset and at every step: all scalars of one type each, so that
+clients which build an info spec from the reset (TorchRL, vectorising wrappers) can read every step."""
 
 
 def agent_names(num_pedestrians: int) -> list[str]:
@@ -57,8 +73,18 @@ class CrowdNavParallelEnv(ParallelEnv):
 
     **Rewards.** The per-step PerfScore (`marl_evo.reward`): +1 at the goal, -0.25 on touching a wall,
     -(1 - exp(c_d - 0.3)) when closer than 0.3 m to another agent, plus the configured progress shaping
-    (0 by default). ``infos[agent]`` holds the step's terms, its PerfScore and the episode PerfScore so
-    far; at the episode end also the collision counts and whether the goal was reached.
+    (0 by default).
+
+    **Infos.** ``infos[agent]`` has the same flat keys (``INFO_KEYS``) at ``reset`` and at every step,
+    each a scalar of one type: ``seed`` (int, the episode seed); ``perfscore`` and ``term_goal``,
+    ``term_wall``, ``term_pedestrian``, ``term_progress``, ``term_collision`` (float, this step's
+    PerfScore and its terms and the shaping terms; 0 at reset); ``clearance_static`` and
+    ``clearance_dynamic`` (float [m], to the nearest wall and the nearest other agent; inf when there is
+    none); the episode so far: ``episode_perfscore`` (float), ``episode_wall_collisions`` and
+    ``episode_pedestrian_collisions`` (int, contacts entered), ``episode_reached_goal`` (bool),
+    ``episode_steps`` (int); and ``episode_done`` (bool), True on the agent's last step, where the
+    ``episode_*`` values are its episode summary. (SuperSuit's vector env writes the next episode's reset
+    infos over those of an episode's last step; Gymnasium's vector envs and TorchRL keep them.)
 
     **Episode end.** An agent terminates at its goal, or at a collision when ``end_on_collision``; it is
     truncated at the time limit (``time_limit / dt`` steps) or after ``max_cycles`` steps. When the robot
@@ -72,7 +98,8 @@ class CrowdNavParallelEnv(ParallelEnv):
     ``observation`` ("full" or "ga3c"), ``controllers`` (controller instances by name, for pedestrian
     controllers that need arguments).
 
-    **Version history.** v0: first release.
+    **Version history.** v0: first release; infos flat with fixed keys (they had a nested ``terms`` dict
+    and, at the end, an ``episode`` dict).
     """
 
     metadata = {
@@ -123,6 +150,7 @@ class CrowdNavParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (n_slots * STATE_FEATURES,), np.float32)
         self._seed_rng = np.random.default_rng()
         self._cycles = 0
+        self._episode_seed = 0
         self._episode: dict[str, dict[str, float]] = {}
         self._recorder = None
 
@@ -158,14 +186,35 @@ class CrowdNavParallelEnv(ParallelEnv):
         self.sim.reset([episode_seed])
         self.agents = list(self.possible_agents)
         self._cycles = 0
+        self._episode_seed = episode_seed
         self._episode = {a: {"perfscore": 0.0, "wall_collisions": 0, "pedestrian_collisions": 0} for a in self.agents}
         if self._recorder is not None or self.render_mode is not None:
             from marl_evo.render.episode import EpisodeRecorder
 
             self._recorder = EpisodeRecorder(self.sim, env=0)
         obs = self._observations(self.agents)
-        infos = {a: {"seed": episode_seed} for a in self.agents}
+        dynamic = self.sim.state.pair_clearance[0].min(axis=1)
+        infos = {a: self._info(a, 0.0, None, float(dynamic[self._index[a]]), False) for a in self.agents}
         return obs, infos
+
+    def _info(
+        self, agent: str, perfscore: float, terms: dict[str, np.ndarray] | None, dynamic: float, done: bool
+    ) -> dict[str, float | int | bool]:
+        """``infos[agent]`` in the fixed layout of ``INFO_KEYS``; ``terms`` None: all zero (at reset)."""
+        i = self._index[agent]
+        ep = self._episode[agent]
+        info: dict[str, float | int | bool] = {"seed": self._episode_seed, "perfscore": perfscore}
+        for t in _STEP_TERMS:
+            info[f"term_{t}"] = 0.0 if terms is None else float(terms[t][0, i])
+        info["clearance_static"] = float(self.sim.state.static_clearance[0, i])
+        info["clearance_dynamic"] = dynamic
+        info["episode_perfscore"] = ep["perfscore"]
+        info["episode_wall_collisions"] = ep["wall_collisions"]
+        info["episode_pedestrian_collisions"] = ep["pedestrian_collisions"]
+        info["episode_reached_goal"] = bool(self.sim.reached_ever[0, i])
+        info["episode_steps"] = self._cycles
+        info["episode_done"] = done
+        return info
 
     def _slots(self, agents: list[str]) -> np.ndarray:
         mask = np.zeros((1, self.sim.num_agents), bool)
@@ -200,30 +249,28 @@ class CrowdNavParallelEnv(ParallelEnv):
         if self._recorder is not None:
             self._recorder.record()
         timeout = self._cycles >= self.max_cycles
-        rewards, terms, truncs, infos = {}, {}, {}, {}
+        rewards, terms, truncs, perfscores = {}, {}, {}, {}
         score = result.score
         for agent in self.agents:
             i = self._index[agent]
             ep = self._episode[agent]
-            ep["perfscore"] += float(score.perfscore[0, i])
+            perfscores[agent] = float(score.perfscore[0, i])
+            ep["perfscore"] += perfscores[agent]
             ep["wall_collisions"] += int(result.wall_collision[0, i])
             ep["pedestrian_collisions"] += int(result.pedestrian_collision[0, i])
             rewards[agent] = float(score.reward[0, i])
             terms[agent] = bool(result.terminated[0, i])
             truncs[agent] = bool(result.truncated[0, i]) or (timeout and not terms[agent])
-            infos[agent] = {
-                "perfscore": float(score.perfscore[0, i]),
-                "terms": {t: float(v[0, i]) for t, v in score.terms().items()},
-                "episode_perfscore": ep["perfscore"],
-                "clearance_static": float(self.sim.state.static_clearance[0, i]),
-                "clearance_dynamic": float(result.dynamic_clearance[0, i]),
-            }
-            if terms[agent] or truncs[agent]:
-                infos[agent]["episode"] = dict(ep, reached_goal=bool(self.sim.reached_ever[0, i]), steps=self._cycles)
         if truncs.get(ROBOT_NAME) or terms.get(ROBOT_NAME) or timeout:
             for agent in self.agents:
                 if not terms[agent]:
                     truncs[agent] = True
+        step_terms = score.terms()
+        infos = {
+            a: self._info(a, perfscores[a], step_terms, float(result.dynamic_clearance[0, self._index[a]]),
+                          terms[a] or truncs[a])
+            for a in self.agents
+        }
         obs = self._observations(self.agents)
         self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos

@@ -22,7 +22,9 @@ class CrowdNavEnv(gym.Env):
 
     Observation: the robot's float32 Box ("full" or "ga3c" layout). Action: (speed, heading change),
     clipped to the box. Reward: per-step PerfScore plus the configured shaping. ``terminated`` at the
-    goal (or at a collision when ``end_on_collision``); ``truncated`` at the time limit.
+    goal (or at a collision when ``end_on_collision``); ``truncated`` at the time limit. Info: the robot's
+    ``infos`` of `CrowdNavParallelEnv`, the same flat keys (``INFO_KEYS``) at reset and at every step, so
+    vector envs can stack them.
 
     Version history: v0, first release.
     """

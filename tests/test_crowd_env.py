@@ -1,14 +1,17 @@
-"""The PettingZoo face: PettingZoo's own checks, determinism over long episodes, bad actions."""
+"""The PettingZoo face: PettingZoo's own checks, SuperSuit, determinism over long episodes, bad actions,
+the infos' fixed layout."""
 
 import types
 
 import numpy as np
 import pytest
+import supersuit
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import marl_evo
 from marl_evo import EnvConfig
+from marl_evo.crowd_env import INFO_KEYS
 
 SMALL = dict(pedestrian_number=4, lidar_beams=32)
 
@@ -134,15 +137,86 @@ def test_infos_carry_perfscore_terms_and_episode_score():
     cfg = EnvConfig(room_number=0, pedestrian_number=3, lidar_beams=8, end_on_collision=False)
     env = marl_evo.parallel_env(cfg, max_cycles=20)
     env.reset(seed=4)
-    total = 0.0
+    total, steps = 0.0, 0
     while env.agents:
         _, rew, _, _, infos = env.step({"robot_0": [1.0, 0.0]})
         info = infos["robot_0"]
-        assert set(info["terms"]) == {"goal", "wall", "pedestrian", "progress", "collision"}
-        assert info["perfscore"] == pytest.approx(sum(v for k, v in info["terms"].items() if k not in ("progress", "collision")))
+        steps += 1
+        terms = {t: info[f"term_{t}"] for t in ("goal", "wall", "pedestrian", "progress", "collision")}
+        assert info["perfscore"] == pytest.approx(terms["goal"] + terms["wall"] + terms["pedestrian"])
+        assert rew["robot_0"] == pytest.approx(info["perfscore"] + terms["progress"] + terms["collision"])
         total += info["perfscore"]
         assert info["episode_perfscore"] == pytest.approx(total)
-    assert "episode" in info and info["episode"]["steps"] <= 20
+        assert info["episode_steps"] == steps and info["episode_done"] == (not env.agents)
+    assert steps <= 20 and info["episode_reached_goal"] == bool(env.sim.reached_ever[0, 0])
+
+
+def _nearest_other(env, i: int) -> float:
+    """Clearance from agent slot i to the nearest other present agent, from positions and radii."""
+    s = env.sim.state
+    present = np.flatnonzero(s.present[0])
+    others = present[present != i]
+    if not len(others):
+        return np.inf
+    gaps = np.hypot(*(s.pos[0, others] - s.pos[0, i]).T) - s.radius[0, others] - s.radius[0, i]
+    return float(gaps.min())
+
+
+@pytest.mark.parametrize("pedestrians", [0, 4])
+@pytest.mark.parametrize("expose", ["robot", "all"])
+def test_infos_have_one_fixed_layout(expose, pedestrians):
+    """The same keys, each of one scalar type, for every agent at reset and at every step (what TorchRL
+    builds its info spec from); the clearance at reset is computed as at a step; ``episode_done`` marks
+    each agent's last step."""
+    cfg = EnvConfig(room_number=1, pedestrian_number=pedestrians, lidar_beams=16, end_on_collision=False)
+    env = marl_evo.parallel_env(cfg, expose=expose, max_cycles=60)
+    rng = np.random.default_rng(8)
+    _, infos = env.reset(seed=8)
+    types = {k: type(v) for k, v in infos["robot_0"].items()}
+    assert tuple(types) == INFO_KEYS
+    assert types["seed"] is int and types["episode_done"] is bool and types["perfscore"] is float
+    assert set(infos) == set(env.agents)
+    ended, steps = set(), 0
+    while True:
+        for agent, info in infos.items():
+            assert {k: type(v) for k, v in info.items()} == types, agent
+            assert info["seed"] == 8 and info["episode_steps"] == steps and info["episode_done"] == (agent in ended)
+            i = env._index[agent]
+            assert info["clearance_dynamic"] == pytest.approx(_nearest_other(env, i), abs=1e-9)
+        if not env.agents:
+            break
+        live = list(env.agents)
+        actions = {a: env.action_space(a).low + rng.random(2) * (env.action_space(a).high - env.action_space(a).low)
+                   for a in live}
+        _, _, terms, truncs, infos = env.step(actions)
+        steps += 1
+        ended = {a for a in live if terms[a] or truncs[a]}
+        assert set(infos) == set(live) and set(env.agents) == set(live) - ended
+    assert "robot_0" in ended and 0 < steps <= 60
+
+
+def test_supersuit_vector_env():
+    """SuperSuit's vector env over the robot-only face: every info has the fixed keys, episodes restart."""
+    cfg = EnvConfig(room_number=1, **SMALL)
+    vec = supersuit.concat_vec_envs_v1(
+        supersuit.pettingzoo_env_to_vec_env_v1(marl_evo.parallel_env(cfg, max_cycles=30)), 2, num_cpus=0,
+        base_class="gymnasium",
+    )
+    obs, infos = vec.reset(seed=0)
+    assert obs.shape == (2, *marl_evo.parallel_env(cfg).observation_space("robot_0").shape)
+    assert [info["seed"] for info in infos] == [0, 1]
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(100):
+        box = vec.action_space  # one env's space; the actions are stacked
+        actions = box.low + rng.random((vec.num_envs, 2)) * (box.high - box.low)
+        obs, rewards, terms, truncs, infos = vec.step(actions)
+        assert obs.shape[0] == 2 and rewards.shape == (2,) and np.isfinite(rewards).all()
+        for done, info in zip(terms | truncs, infos):
+            # at an end SuperSuit merges the next episode's reset infos (and the last observation) in
+            assert set(info) == set(INFO_KEYS) | ({"terminal_observation"} if done else set())
+        ends += int((terms | truncs).sum())
+    assert ends >= 4  # each of the two runs restarted at least twice (every 30 steps at the latest)
 
 
 @pytest.mark.parametrize(
