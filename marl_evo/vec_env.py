@@ -64,7 +64,28 @@ LOG_KEYS = (
     "Episode/term_progress",
     "Episode/term_collision",
 )
+_SIM_BOOKKEEPING = ("has_goal", "prev_goal_distance", "in_wall_contact", "in_overlap", "reached_ever")
+_STATE_KEYS = frozenset(
+    ("world", "sim", "episode_seeds", "respawns", "acc", "episode_length_buf", "seed_rng", "upcoming_seeds", "cfg")
+)
 
+
+def _checked(saved: Any, current: dict[str, np.ndarray], num_envs: int | None, prefix: str) -> dict[str, np.ndarray]:
+    """Copies of the saved arrays, each of the same name set, dtype and number of dimensions as the current
+    ones (and ``num_envs`` rows, where given); a ValueError naming the key otherwise."""
+    if not isinstance(saved, dict) or set(saved) != set(current):
+        got = sorted(saved) if isinstance(saved, dict) else type(saved).__name__
+        raise ValueError(f"environment state: {prefix or 'top level '}has keys {got}; expected {sorted(current)}")
+    out = {}
+    for k, now in current.items():
+        v = saved[k]
+        if (not isinstance(v, np.ndarray) or v.dtype != now.dtype or v.ndim != now.ndim
+                or (num_envs is not None and v.shape[:1] != (num_envs,))):
+            what = f"{v.dtype} array of shape {v.shape}" if isinstance(v, np.ndarray) else type(v).__name__
+            raise ValueError(f"environment state: {prefix}{k} is a {what}; expected a {now.dtype} array of "
+                             f"{now.ndim} dimension(s)" + (f", {num_envs} row(s)" if num_envs is not None else ""))
+        out[k] = v.copy()
+    return out
 
 
 class CrowdVecEnv(VecEnv):
@@ -277,10 +298,12 @@ class CrowdVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ exact resume
     def get_state(self) -> dict[str, Any]:
-        """Everything needed to continue exactly: world state, bookkeeping, seeds, the seed stream."""
+        """Everything needed to continue exactly: world state, bookkeeping, seeds, the seed stream. Plain
+        data only (numpy arrays, numbers, strings, the stream's bit-generator state), so that a checkpoint
+        can hold it without pickling (`marl_evo.training.state`)."""
         sim = self.sim
         world = {k: v.copy() for k, v in vars(sim.state).items() if isinstance(v, np.ndarray)}
-        book = {k: getattr(sim, k).copy() for k in ("has_goal", "prev_goal_distance", "in_wall_contact", "in_overlap", "reached_ever")}
+        book = {k: getattr(sim, k).copy() for k in _SIM_BOOKKEEPING}
         return {
             "world": world,
             "sim": book,
@@ -289,26 +312,44 @@ class CrowdVecEnv(VecEnv):
             "acc": {k: v.copy() for k, v in self._acc.items()},
             "episode_length_buf": self.episode_length_buf.cpu().numpy().copy(),
             "seed_rng": self._seed_rng.bit_generator.state,
-            "upcoming_seeds": list(self._upcoming),
+            "upcoming_seeds": np.asarray(self._upcoming, np.int64),
             "cfg": dict(self.cfg),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore `get_state` (of an environment built with the same arguments)."""
-        if state.get("cfg") != self.cfg:
-            raise ValueError(f"saved environment settings {state.get('cfg')} differ from this environment's {self.cfg}")
-        seeds = np.asarray(state["episode_seeds"], np.int64)
-        self.sim.reset(seeds.tolist())  # the same scenarios (maps, plans) as when the state was taken
-        for k, v in state["world"].items():
-            setattr(self.sim.state, k, np.asarray(v).copy())
-        for k, v in state["sim"].items():
-            setattr(self.sim, k, v.copy())
-        self.episode_seeds = seeds.copy()
-        self._respawns = np.asarray(state["respawns"]).copy()
-        self._acc = {k: np.asarray(v).copy() for k, v in state["acc"].items()}
-        self.episode_length_buf = torch.from_numpy(np.asarray(state["episode_length_buf"])).to(self.device)
-        self._seed_rng.bit_generator.state = state["seed_rng"]
-        self._upcoming = [int(x) for x in state.get("upcoming_seeds", [])]
+        """Restore `get_state` (of an environment built with the same arguments). A state of another
+        layout (missing or unknown keys, arrays of another dtype or number of environments) is refused
+        with a ValueError naming the key, before anything changes but the episodes' scenarios."""
+        if not isinstance(state, dict) or set(state) != _STATE_KEYS:
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"environment state has keys {got}; expected {sorted(_STATE_KEYS)}")
+        if state["cfg"] != self.cfg:
+            raise ValueError(f"saved environment settings {state['cfg']} differ from this environment's {self.cfg}")
+        e = self.sim.num_envs
+        world_now = {k: v for k, v in vars(self.sim.state).items() if isinstance(v, np.ndarray)}
+        world = _checked(state["world"], world_now, e, "world.")
+        book = _checked(state["sim"], {k: getattr(self.sim, k) for k in _SIM_BOOKKEEPING}, e, "sim.")
+        acc = _checked(state["acc"], self._acc, e, "acc.")
+        per_env = _checked({k: state[k] for k in ("episode_seeds", "respawns")},
+                           {"episode_seeds": self.episode_seeds, "respawns": self._respawns}, e, "")
+        rest = _checked({k: state[k] for k in ("episode_length_buf", "upcoming_seeds")},
+                        {"episode_length_buf": self.episode_length_buf.cpu().numpy(),
+                         "upcoming_seeds": np.zeros(0, np.int64)}, None, "")
+        try:
+            self._seed_rng.bit_generator.state = state["seed_rng"]
+        except (TypeError, ValueError, KeyError) as exc:
+            kind = type(self._seed_rng.bit_generator).__name__
+            raise ValueError(f"environment state: seed_rng is not a {kind} state: {exc}") from exc
+        self.sim.reset(per_env["episode_seeds"].tolist())  # the same scenarios (maps, plans) as when saved
+        for k, v in world.items():
+            setattr(self.sim.state, k, v)
+        for k, v in book.items():
+            setattr(self.sim, k, v)
+        self.episode_seeds = per_env["episode_seeds"]
+        self._respawns = per_env["respawns"]
+        self._acc = acc
+        self.episode_length_buf = torch.from_numpy(rest["episode_length_buf"]).to(self.device)
+        self._upcoming = [int(x) for x in rest["upcoming_seeds"]]
         if self._prefetcher is not None and self._upcoming:
             self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
         self._observe()

@@ -136,6 +136,53 @@ def test_get_state_set_state_continues_exactly():
         CrowdVecEnv(TINY, 2, seed=8, map_pool=1).set_state(state)
 
 
+def test_state_through_a_weights_only_checkpoint_continues_exactly(tmp_path):
+    """With learning pedestrians (respawn counters) and the state saved and read as a checkpoint is."""
+    from marl_evo.training.state import from_plain, to_plain
+
+    env = CrowdVecEnv(TINY, 2, seed=3, map_pool=1, learn_pedestrians=True)
+    gen = torch.Generator().manual_seed(2)
+    for _ in range(12):
+        env.step(_random_actions(env, gen))
+    torch.save(to_plain(env.get_state()), tmp_path / "state.pt")
+    rng_state = gen.get_state()
+    expected = [env.step(_random_actions(env, gen)) for _ in range(15)]
+    other = CrowdVecEnv(TINY, 2, seed=3, map_pool=1, learn_pedestrians=True)
+    other.set_state(from_plain(torch.load(tmp_path / "state.pt", weights_only=True)))
+    gen.set_state(rng_state)
+    for obs, r, d, _ in expected:
+        obs2, r2, d2, _ = other.step(_random_actions(other, gen))
+        assert torch.equal(obs["policy"], obs2["policy"]) and torch.equal(r, r2) and torch.equal(d, d2)
+
+
+@pytest.mark.parametrize(
+    "change, pattern",
+    [
+        (lambda s: s.pop("acc"), r"environment state has keys .*; expected \['acc', "),
+        (lambda s: s.update(extra=1), r"environment state has keys .*'extra'"),
+        (lambda s: s["world"].update(__class__=np.zeros(2)), r"environment state: world\.has keys .*'__class__'"),
+        (lambda s: s["world"].update(pos=s["world"]["pos"].astype(np.float32)),
+         r"world\.pos is a float32 array of shape \(2, 3, 2\); expected a float64 array of 3 dimension\(s\), 2 row"),
+        (lambda s: s["sim"].update(has_goal=s["sim"]["has_goal"][:1]), r"sim\.has_goal is a bool array of shape \(1, 3\)"),
+        (lambda s: s.update(upcoming_seeds=[1, 2]), r"upcoming_seeds is a list; expected a int64 array"),
+        (lambda s: s.update(seed_rng={"bit_generator": "MT19937"}), r"seed_rng is not a PCG64 state"),
+    ],
+)
+def test_set_state_refuses_another_layout(change, pattern):
+    env = CrowdVecEnv(TINY, 2, seed=7, map_pool=1)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(3):
+        env.step(_random_actions(env, gen))
+    before = env.get_state()
+    state = env.get_state()
+    change(state)
+    with pytest.raises(ValueError, match=pattern):
+        env.set_state(state)
+    after = env.get_state()  # a refused state changes nothing
+    assert all(np.array_equal(before["world"][k], after["world"][k]) for k in before["world"])
+    assert before["seed_rng"] == after["seed_rng"] and np.array_equal(before["upcoming_seeds"], after["upcoming_seeds"])
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="observation"):
         CrowdVecEnv(TINY, 1, observation="camera")

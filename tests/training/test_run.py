@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import io
 import json
-from pathlib import Path
 
 import pytest
 import torch
+from training_helpers import TINY_ENV, actor_weights, same, tiny, write
 
 from marl_evo.commands.train import add_parser
 from marl_evo.config import EnvConfig
@@ -16,42 +16,6 @@ from marl_evo.policies import load
 from marl_evo.policies.ga3c_cadrl import GA3CCADRL
 from marl_evo.policies.registry import TorchPolicy
 from marl_evo.training import checkpoints, resolve_training_config, train
-
-TINY_ENV = {
-    "map_family": "empty", "arena_size": 8.0, "pedestrian_number": 2, "pedestrian_policy": 0.0,
-    "lidar_beams": 36, "max_neighbours": 3, "goal_distance_min": 3.0, "goal_distance_max": 5.0,
-    "time_limit": 3.0, "reward": {"progress_weight": 0.2},
-}
-
-
-def tiny(**changes) -> dict:
-    cfg = {
-        "seed": 1, "num_envs": 2, "iterations": 3, "map_pool": 1,
-        "env": dict(TINY_ENV),
-        "runner": {"num_steps_per_env": 8, "save_interval": 1},
-        "algorithm": {"num_learning_epochs": 1, "num_mini_batches": 2},
-        "actor": {"hidden_dims": [16], "lidar_bins": 12},
-        "critic": {"hidden_dims": [16], "lidar_bins": 12},
-        "evaluation": {"episodes": 2, "num_envs": 2},
-    }
-    cfg.update(changes)
-    return cfg
-
-
-def write(path: Path, cfg: dict) -> Path:
-    import tomli_w
-
-    path.write_text(tomli_w.dumps(cfg))
-    return path
-
-
-def actor_weights(run_dir: Path) -> dict[str, torch.Tensor]:
-    _it, path = checkpoints(run_dir)[-1]
-    return torch.load(path, weights_only=True)["actor_state_dict"]
-
-
-def same(a: dict, b: dict) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 @pytest.mark.parametrize(

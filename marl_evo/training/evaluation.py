@@ -1,0 +1,52 @@
+"""The final evaluation of a finished run: its ``policy.pt`` over the config's evaluation episodes, into
+``evaluation.json``."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marl_evo.config import EnvConfig
+
+__all__ = ["final_evaluation"]
+
+
+def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quiet: bool) -> None:
+    """Evaluate ``run_dir/policy.pt`` as ``config["evaluation"]`` says; the report goes to evaluation.json."""
+    from marl_evo.evaluation.rollout import evaluate, format_summary
+    from marl_evo.policies.registry import load as load_policy
+
+    ev = config["evaluation"]
+    env_config = EnvConfig.from_dict(config["env"])
+    policy = load_policy(str(run_dir / "policy.pt"), env_config)
+    t0 = time.perf_counter()
+    report = evaluate(
+        env_config,
+        policy,
+        ev["episodes"],
+        ev["seed"],
+        pedestrian_policy=ev["pedestrian_policy"] or None,
+        num_envs=ev["num_envs"],
+        map_pool=ev["map_pool"] or None,
+    )
+    report["wall_time_s"] = time.perf_counter() - t0
+    report["run"] = str(run_dir)
+    (run_dir / "evaluation.json").write_text(json.dumps(report, indent=1, default=_json_default))
+    if not quiet:
+        print(f"evaluation over seeds {ev['seed']}..{ev['seed'] + ev['episodes'] - 1} -> {run_dir / 'evaluation.json'}",
+              file=stream, flush=True)
+        print(format_summary(report["summary"]), file=stream, flush=True)
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, (np.integer, np.floating, np.bool_)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
