@@ -91,6 +91,7 @@ COMMAND_MODULES = (
     "marl_evo.commands.sensitivity",
     "marl_evo.commands.matrix",
     "marl_evo.commands.demo",
+    "marl_evo.commands.curriculum_plot",
 )
 """Sub-commands that live in modules of their own (each exposes ``add_parser(subparsers)``)."""
 
