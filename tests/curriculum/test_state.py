@@ -21,6 +21,20 @@ SMALL = {
 }
 
 
+def through_a_checkpoint(state):
+    """The state as training checkpoints store it: plain form, torch.save, torch.load(weights_only=True)."""
+    import io
+
+    import torch
+
+    from marl_evo.training.state import from_plain, to_plain
+
+    buffer = io.BytesIO()
+    torch.save({"curriculum": to_plain(copy.deepcopy(state))}, buffer)
+    buffer.seek(0)
+    return from_plain(torch.load(buffer, weights_only=True)["curriculum"])
+
+
 @pytest.mark.parametrize("name", sorted(SMALL))
 def test_round_trip_mid_run_continues_identically(name):
     shipped = load_curriculum(REPO / "curricula" / f"{name}.toml")
@@ -32,7 +46,7 @@ def test_round_trip_mid_run_continues_identically(name):
     cur.observe(learner.train(cur.propose(5)))  # mid-iteration: episodes seen, no update yet
     state = cur.state_dict()
     check_plain(state)
-    saved = copy.deepcopy(state)
+    saved = through_a_checkpoint(state)
     twin_learner = learner.snapshot()
 
     later = run(cur, learner, 17, envs=24, first=False)
