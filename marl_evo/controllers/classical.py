@@ -9,7 +9,9 @@ Both drive any agents of a batch (the robot or pedestrians), read the world stat
   distance to the goal at the arc's best point (a navigation function: Dijkstra on a grid of the
   agent's map, inflated by its radius, computed once per episode), plus penalties for predicted
   clearance to other agents below ``safe_distance`` and to walls below ``wall_margin``. The
-  navigation function lets it find its way through rooms and corridors without a separate planner.
+  navigation function lets it find its way through rooms and corridors without a separate planner;
+  a planner can hand it a cost-to-go of its own instead (``act(..., cost_to_go=...)``: the
+  hierarchical navigator's global plan).
 * ``"social_force"`` (`SocialForce`): Helbing and Molnar's social force model, reactive: a drive
   towards the goal at the preferred speed with relaxation time ``tau``, exponential repulsion from
   other agents (anisotropic: stronger from those ahead) and from the nearest wall. It heads straight
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -222,13 +225,19 @@ class SamplingMPC(Controller):
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         self._fields.invalidate(np.asarray(envs))
 
-    def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
+    def act(
+        self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,
+        cost_to_go: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Actions of the masked agents. ``cost_to_go`` maps arc points [M, A, H, 2] of the masked agents
+        (``np.nonzero`` order) to their cost-to-go [M, A, H]: a global plan from a planner (such as the
+        hierarchical navigator's) used instead of the navigation field; None: the navigation field."""
         actions = np.zeros(state.pos.shape)
         e_idx, n_idx = np.nonzero(mask)
         m = len(e_idx)
         if m == 0:
             return actions
-        slots = self._fields.ensure(state, e_idx, n_idx, self.resolution)
+        slots = None if cost_to_go is not None else self._fields.ensure(state, e_idx, n_idx, self.resolution)
         speed_f, turn_f = np.meshgrid(self.speeds, self.turn_fractions, indexing="ij")
         speed_f, turn_f = speed_f.ravel(), turn_f.ravel()  # [A]
         a = len(speed_f)
@@ -249,7 +258,7 @@ class SamplingMPC(Controller):
 
         # goal: the best geodesic distance along the arc (arcs through the goal score zero), tie-broken
         # by the distance at the arc's end
-        field = self._fields.lookup(slots, points)  # [M, A, H]
+        field = self._fields.lookup(slots, points) if cost_to_go is None else cost_to_go(points)  # [M, A, H]
         cost = field.min(axis=2) + 0.05 * field[..., -1]
 
         # walls: exact clearance of every arc point; contact is ruled out

@@ -15,17 +15,20 @@ frame, and returns a local waypoint. Steps, per scan:
    becomes the scan point nearest its near side within a quarter turn behind it (the narrowest passage
    past that edge), and it is dropped if that passage is not wider than 2 r.
 3. Manipulated gaps. Gaps wider than ``reduce_angle`` are narrowed to ``reduce_angle`` around the goal's
-   direction; then each side point moves ``inflation`` x r along the gap's chord towards the other
-   (sides inflated by the radius, for line of sight through the gap); a gap whose sides cross is dropped.
-4. A waypoint in every gap: the goal itself when it is in sight (its distance, plus r, below every
-   range in the beams it subtends); else the point of the chord in the goal's direction when that
-   direction lies inside the gap, otherwise the inflated side nearest the goal's direction (biased to
-   the goal's side), moved r beyond the chord.
+   direction; then each side is inflated by a disc of ``inflation`` x r (its angle moves inwards by
+   asin(inflation r / range)): the directions in which a straight run passes the side; a gap whose
+   inflated sides cross is dropped.
+4. A waypoint in every gap, in the goal's direction when that lies inside the inflated gap, else in the
+   direction of the inflated side nearest the goal's (biased to the goal's side); at the goal itself
+   when it is in sight in that direction, else r beyond the gap's chord; and never farther than a disc
+   of ``inflation`` x r can run straight along that direction before touching a scan hit (line of sight).
+   A gap whose waypoint is less than ``min_advance`` away is dropped.
 5. Selection: the waypoint of least cost = its distance to the goal + ``obstacle_weight`` x
    exp(-(clearance - r) / ``obstacle_scale``), clearance being its distance to the nearest scan hit.
 
-When the goal is in sight it is the waypoint (whatever the gaps); when no gap survives and the goal is
-not in sight, the goal is returned and ``found`` is False. The kernel is compiled (numba), one scan
+When the goal is in sight (a disc of ``inflation`` x r can run straight to it without touching a scan
+hit) it is the waypoint, whatever the gaps; when no gap survives and the goal is not in sight, the goal is
+returned and ``found`` is False. The kernel is compiled (numba), one scan
 after the other.
 """
 
@@ -37,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["GAP_MERGED", "GAP_RADIAL", "GAP_SWEPT", "Gaps", "find_gaps", "gap_waypoints"]
+__all__ = ["GAP_MERGED", "GAP_RADIAL", "GAP_SWEPT", "Gaps", "find_gaps", "gap_waypoints", "reachable"]
 
 GAP_SWEPT = 0
 GAP_RADIAL = 1
@@ -153,30 +156,44 @@ def _merge(ranges, r, ga, gb, gk, count):
 
 
 @njit(cache=True)
-def _visible(ranges, gx, gy, r):
-    """The point (gx, gy) is in sight for a disc of radius r: every beam it subtends reaches beyond it."""
+def _ray_clear(ranges, max_range, r, rho, theta):
+    """How far [m] the agent can move from the scan's origin along ``theta`` keeping ``rho`` from every
+    scan hit (inf if none is in the way). A hit already nearer than ``rho`` only has to stay r away
+    (the agent must be able to move off a wall it is close to)."""
     n = len(ranges)
-    d = math.hypot(gx, gy)
-    if d <= r:
-        return True
     step = 2.0 * math.pi / n
-    half = math.asin(min(1.0, r / d)) + step
-    centre = math.atan2(gy, gx)
-    lo = math.floor((centre - half) / step)
-    hi = math.ceil((centre + half) / step)
-    for u in range(lo, hi + 1):
-        if ranges[u % n] < d + r:
-            return False
-    return True
+    cx, cy = math.cos(theta), math.sin(theta)
+    best = np.inf
+    for u in range(n):
+        if ranges[u] >= max_range - 1e-6:
+            continue
+        keep = rho if ranges[u] >= rho else r
+        hx, hy = ranges[u] * math.cos(u * step), ranges[u] * math.sin(u * step)
+        along = hx * cx + hy * cy
+        across = abs(hx * cy - hy * cx)
+        if along > 0.0 and across < keep:
+            best = min(best, max(along - math.sqrt(keep * keep - across * across), 0.0))
+    return best
+
+
+@njit(cache=True)
+def _reachable(ranges, max_range, r, rho, px, py):
+    """The agent can move straight from the scan's origin to (px, py) (see `_ray_clear`)."""
+    d = math.hypot(px, py)
+    if d <= 1e-12:
+        return True
+    return _ray_clear(ranges, max_range, r, rho, math.atan2(py, px)) >= d
 
 
 @njit(cache=True)
 def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_weight, obstacle_scale,
-               ga, gb, gk, out_a, out_b, out_wp, out_cost):
+               min_advance, ga, gb, gk, out_a, out_b, out_wp, out_cost):
     """One scan: gaps, their waypoints and costs into the out arrays; returns (count, best, visible)."""
     n = len(ranges)
     step = 2.0 * math.pi / n
-    visible = _visible(ranges, gx, gy, r)
+    rho = r * inflation  # the disc that sight lines and gap sides are checked with
+    visible = _reachable(ranges, max_range, r, rho, gx, gy)
+    goal_dist = math.hypot(gx, gy)
     count = _raw_gaps(ranges, max_range, r, ga, gb, gk)
     goal_angle = math.atan2(gy, gx)
     if count < 0:  # every beam free: one gap all around, centred on the goal
@@ -220,36 +237,34 @@ def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_w
             b = round((centre + half) / step)
         ax, ay = _point(ranges, a, step)
         bx, by = _point(ranges, b, step)
-        dx, dy = bx - ax, by - ay
-        w = math.hypot(dx, dy)
-        if w <= 2.0 * r:
+        if math.hypot(bx - ax, by - ay) <= 2.0 * r:
             continue
-        ux, uy = dx / w, dy / w
-        lax, lay = ax + ux * r * inflation, ay + uy * r * inflation
-        lbx, lby = bx - ux * r * inflation, by - uy * r * inflation
-        ta = a * step + _wrap(math.atan2(lay, lax) - a * step)
-        tb = b * step + _wrap(math.atan2(lby, lbx) - b * step)
-        out_a[i, 0], out_a[i, 1] = lax, lay
-        out_b[i, 0], out_b[i, 1] = lbx, lby
+        # inflate each side by a disc of inflation x r: the directions a straight run can take past it
+        ra, rb = math.hypot(ax, ay), math.hypot(bx, by)
+        ta = a * step + math.asin(min(1.0, rho / max(ra, 1e-9)))
+        tb = b * step - math.asin(min(1.0, rho / max(rb, 1e-9)))
+        out_a[i, 0], out_a[i, 1] = ra * math.cos(ta), ra * math.sin(ta)
+        out_b[i, 0], out_b[i, 1] = rb * math.cos(tb), rb * math.sin(tb)
         if tb <= ta:
             continue
-        nx, ny = uy, -ux  # the chord's normal pointing away from the agent
-        if nx * (lax + lbx) + ny * (lay + lby) < 0.0:
-            nx, ny = -nx, -ny
         g = ta + ((goal_angle - ta) % (2.0 * math.pi))
-        if visible and g <= tb:
+        inside = g <= tb
+        if not inside:  # biased to the goal's side of the gap
+            g = tb if (g - tb) < (ta + 2.0 * math.pi - g) else ta
+        cx, cy = math.cos(g), math.sin(g)
+        # through the gap: the chord's distance in that direction plus r; the goal itself if nearer
+        den = cx * (by - ay) - cy * (bx - ax)
+        through = (ax * (by - ay) - ay * (bx - ax)) / den if abs(den) > 1e-12 else min(ra, rb)
+        want = max(through, 0.0) + r
+        if inside:
+            want = min(want, goal_dist) if visible else want
+        reach = _ray_clear(ranges, max_range, r, rho, g)
+        t = min(want, reach)
+        if t < min_advance:
+            continue
+        px, py = t * cx, t * cy
+        if inside and visible and want == goal_dist and reach >= goal_dist:
             px, py = gx, gy
-        else:
-            if g <= tb:  # the chord point in the goal's direction
-                cx, cy = math.cos(g), math.sin(g)
-                den = cx * (lby - lay) - cy * (lbx - lax)
-                t = (lax * (lby - lay) - lay * (lbx - lax)) / den if abs(den) > 1e-12 else 0.0
-                qx, qy = t * cx, t * cy
-            elif (g - tb) < (ta + 2.0 * math.pi - g):
-                qx, qy = lbx, lby
-            else:
-                qx, qy = lax, lay
-            px, py = qx + nx * r, qy + ny * r
         clearance = np.inf
         for u in range(n):
             if ranges[u] < max_range - 1e-6:
@@ -267,7 +282,7 @@ def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_w
 
 @njit(cache=True)
 def _plan_all(ranges, max_range, radius, goals, inflation, reduce_angle, obstacle_weight, obstacle_scale,
-              beams, kind, side_a, side_b, wp, cost, count, waypoints, found, visible):
+              min_advance, beams, kind, side_a, side_b, wp, cost, count, waypoints, found, visible):
     m = ranges.shape[0]
     ga = np.zeros(MAX_GAPS, np.int64)
     gb = np.zeros(MAX_GAPS, np.int64)
@@ -275,7 +290,7 @@ def _plan_all(ranges, max_range, radius, goals, inflation, reduce_angle, obstacl
     for i in range(m):
         c, best, vis = _plan_scan(
             ranges[i], max_range, radius[i], goals[i, 0], goals[i, 1], inflation, reduce_angle,
-            obstacle_weight, obstacle_scale, ga, gb, gk, side_a[i], side_b[i], wp[i], cost[i],
+            obstacle_weight, obstacle_scale, min_advance, ga, gb, gk, side_a[i], side_b[i], wp[i], cost[i],
         )
         count[i] = c
         visible[i] = vis
@@ -302,6 +317,7 @@ def find_gaps(
     reduce_angle: float = 0.5 * math.pi,
     obstacle_weight: float = 1.0,
     obstacle_scale: float = 0.5,
+    min_advance: float = 0.3,
 ) -> Gaps:
     """Gaps, per-gap waypoints and the selected waypoint of M scans [M, B] for goals [M, 2] (agent frame).
 
@@ -330,10 +346,37 @@ def find_gaps(
     }
     _plan_all(
         ranges, float(max_range), radius, goals, float(inflation), float(reduce_angle), float(obstacle_weight),
-        float(obstacle_scale), out["beams"], out["kind"], out["side_a"], out["side_b"], out["waypoint"],
+        float(obstacle_scale), float(min_advance), out["beams"], out["kind"], out["side_a"], out["side_b"], out["waypoint"],
         out["cost"], out["count"], out["waypoints"], out["found"], out["goal_visible"],
     )
     return Gaps(**out)
+
+
+def reachable(
+    ranges: np.ndarray, points: np.ndarray, radius: float | np.ndarray, max_range: float, inflation: float = 1.0
+) -> np.ndarray:
+    """bool [M, K]: an agent of ``radius`` can move straight from scan i's origin to points [M, K, 2]
+    (agent frame) keeping ``inflation`` x radius from its scan hits (those already nearer: radius);
+    NaN points: False."""
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    m = ranges.shape[0]
+    points = np.asarray(points, dtype=np.float64).reshape(m, -1, 2)
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (m,))
+    return _reachable_all(
+        ranges, float(max_range), np.ascontiguousarray(radius), float(inflation), np.ascontiguousarray(points)
+    )
+
+
+@njit(cache=True)
+def _reachable_all(ranges, max_range, radius, inflation, points):
+    m, k = points.shape[0], points.shape[1]
+    out = np.zeros((m, k), np.bool_)
+    for i in range(m):
+        for j in range(k):
+            px, py = points[i, j, 0], points[i, j, 1]
+            if np.isfinite(px) and np.isfinite(py):
+                out[i, j] = _reachable(ranges[i], max_range, radius[i], radius[i] * inflation, px, py)
+    return out
 
 
 def gap_waypoints(

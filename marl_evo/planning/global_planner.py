@@ -245,14 +245,29 @@ class GlobalPlanner:
         plan = self.plans.get((int(env), int(agent)))
         return None if plan is None else plan.points
 
-    def remaining(self, e_idx: np.ndarray, n_idx: np.ndarray) -> np.ndarray:
-        """Plan length [m] still ahead of each agent's progress point."""
-        out = np.zeros(len(e_idx))
-        for i, (e, n) in enumerate(zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist())):
+    def ahead(self, e_idx: np.ndarray, n_idx: np.ndarray, length: float, every: int = 3) -> tuple[np.ndarray, np.ndarray]:
+        """(points [M, K, 2], to_go [M, K]): every ``every``-th plan point from each agent's progress point
+        up to ``length`` metres of plan ahead (the last plan point always included), and the plan length
+        from each to the plan's end; padded with NaN points and inf lengths."""
+        rows = []
+        for e, n in zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist()):
             plan = self.plans.get((e, n))
-            if plan is not None:
-                out[i] = (len(plan.points) - 1 - plan.progress) * self.spacing
-        return out
+            if plan is None:
+                rows.append(np.zeros(0, np.int64))
+                continue
+            last = len(plan.points) - 1
+            stop = min(last, plan.progress + round(length / self.spacing))
+            idx = np.arange(plan.progress, stop + 1, every)
+            rows.append(np.unique(np.append(idx, stop)) if len(idx) else np.array([last]))
+        k = max(1, max(len(r) for r in rows))
+        points = np.full((len(rows), k, 2), np.nan)
+        to_go = np.full((len(rows), k), np.inf)
+        for i, (e, n, idx) in enumerate(zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist(), rows)):
+            if len(idx):
+                plan = self.plans[(e, n)]
+                points[i, : len(idx)] = plan.points[idx]
+                to_go[i, : len(idx)] = (len(plan.points) - 1 - idx) * self.spacing
+        return points, to_go
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

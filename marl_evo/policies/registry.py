@@ -8,7 +8,13 @@ A spec is one of:
   ``PREFIX`` (``PREFIX.index`` + ``PREFIX.data-00000-of-00001``), acting greedily (the most probable of
   its 11 actions, speed scaled by the agent's preferred speed), as published;
 * a path to a policy or checkpoint file (``.pt``) written by this project's training
-  (`marl_evo.training`), or to a run folder (its ``policy.pt``, else its newest ``model_*.pt``).
+  (`marl_evo.training`), or to a run folder (its ``policy.pt``, else its newest ``model_*.pt``);
+* ``"wp+SPEC"``: any of the above inside the hierarchical navigator
+  (`marl_evo.planning.navigator.WaypointNavigator`): a global plan on the known map and the gap
+  waypoint planner on the lidar scan give it a waypoint, which it sees as its goal (``wp+mpc``,
+  ``wp+straight``, ``wp+ga3c-cadrl:PREFIX``, ``wp+policies/NAME.pt``, ``wp+RUN_DIR``);
+  ``"wp+walls+SPEC"`` also shows a GA3C-CADRL network the nearest walls as standing agents (it sees
+  no walls otherwise; other policies are unaffected).
 
 Every policy maps observations [M, D] (numpy, of the kind it names in ``observation``) to actions
 [M, 2] = (speed [m/s], heading change [rad]), and ``as_controller()`` turns it into a `Controller`
@@ -31,9 +37,22 @@ from marl_evo.controllers.base import Controller, controller_names, make_control
 from marl_evo.controllers.policy import PolicyController
 from marl_evo.sensors.observation import observation_size
 
-__all__ = ["POLICY_FORMAT", "GA3CPolicy", "RobotPolicy", "ScriptedPolicy", "TorchPolicy", "load", "spec_help"]
+__all__ = [
+    "NAVIGATOR_PREFIX",
+    "POLICY_FORMAT",
+    "GA3CPolicy",
+    "NavigatorPolicy",
+    "RobotPolicy",
+    "ScriptedPolicy",
+    "TorchPolicy",
+    "load",
+    "spec_help",
+]
 
 GA3C_PREFIX = "ga3c-cadrl:"
+NAVIGATOR_PREFIX = "wp+"
+WALLS_OPTION = "walls+"
+"""After ``wp+``: the wrapped GA3C-CADRL network also sees the nearest walls as standing agents."""
 POLICY_FORMAT = "marl-evo-policy"
 """The ``format`` tag of the policy description stored in this project's checkpoints."""
 
@@ -46,7 +65,9 @@ def spec_help() -> str:
     return (
         f"a scripted controller name ({names}), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
         "TensorFlow checkpoint, e.g. ga3c-cadrl:shared/ga3c_cadrl/network_01900000), or the path of a run "
-        "folder or .pt checkpoint written by `marl-evo train`"
+        "folder or .pt checkpoint written by `marl-evo train`; any of them prefixed with 'wp+' (e.g. wp+mpc) "
+        "drives to waypoints of the hierarchical navigator (global plan + gap waypoint planner); 'wp+walls+' "
+        "also shows GA3C-CADRL the nearest walls as standing agents"
     )
 
 
@@ -150,6 +171,46 @@ class TorchPolicy(RobotPolicy):
         return decode_actions(raw, self.actions, self._v_pref(obs), self.max_turn)
 
 
+class NavigatorPolicy(RobotPolicy):
+    """A policy inside the hierarchical navigator: it drives to gap waypoints along a global plan.
+
+    It acts from the world state (the navigator builds the wrapped policy's observation with the
+    waypoint as the goal), so like a scripted policy it is used through ``as_controller()``. The sensors
+    (lidar beams and range, neighbour slots) are the config's.
+    """
+
+    def __init__(
+        self, spec: str, inner: RobotPolicy, config: EnvConfig | None = None, *, walls_as_neighbours: bool = False
+    ) -> None:
+        self.spec = spec
+        self.inner = inner
+        self.observation = None
+        self.walls_as_neighbours = bool(walls_as_neighbours)
+        config = config if config is not None else EnvConfig()
+        self.sensors = {
+            "lidar_beams": config.lidar_beams,
+            "lidar_range": config.lidar_range,
+            "max_neighbours": config.max_neighbours,
+        }
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        raise TypeError(
+            f"policy {self.spec!r} plans on the map and the scan, not from observations: "
+            "use as_controller() in a CrowdSimulation"
+        )
+
+    def as_controller(self) -> Controller:
+        from marl_evo.planning.navigator import WaypointNavigator
+
+        return WaypointNavigator(
+            self.inner.as_controller(), walls_as_neighbours=self.walls_as_neighbours, **self.sensors
+        )
+
+    @property
+    def controller_key(self) -> str:
+        return self.spec
+
+
 # ---------------------------------------------------------------------------------------------- load
 def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     """The policy named by ``spec`` (see the module docstring). With ``config``, also check that the
@@ -157,6 +218,18 @@ def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"policy spec {spec!r}: expected {spec_help()}")
     spec = spec.strip()
+    if spec.startswith(NAVIGATOR_PREFIX):
+        inner = spec[len(NAVIGATOR_PREFIX) :].strip()
+        walls = inner.startswith(WALLS_OPTION)
+        if walls:
+            inner = inner[len(WALLS_OPTION) :].strip()
+        if not inner or inner.startswith((NAVIGATOR_PREFIX, WALLS_OPTION)):
+            raise ValueError(
+                f"policy spec {spec!r}: 'wp+' (or 'wp+walls+') wraps one policy, e.g. wp+mpc; expected it "
+                f"followed by {spec_help()}"
+            )
+        canonical = f"{NAVIGATOR_PREFIX}{WALLS_OPTION if walls else ''}{inner}"
+        return NavigatorPolicy(canonical, load(inner, config), config, walls_as_neighbours=walls)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
     if spec in scripted_names():

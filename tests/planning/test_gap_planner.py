@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from marl_evo.planning.gap_planner import GAP_MERGED, find_gaps, gap_waypoints
+from marl_evo.planning.gap_planner import GAP_MERGED, find_gaps, gap_waypoints, reachable
 from marl_evo.world.geometry import lidar_scan
 
 R = 6.0
@@ -47,34 +47,49 @@ def test_open_space_goal_beyond_range_is_approached_in_its_direction():
     assert gaps.found[0] and wp[0] > 4.0 and abs(wp[1]) < 1e-6
 
 
-def test_doorway_waypoint_goes_through_the_door():
+def test_goal_straight_through_a_doorway_is_in_sight():
     gaps = plan(wall_with_door(1.6), (8.0, 0.0))
+    assert gaps.goal_visible[0]
+    np.testing.assert_allclose(gaps.waypoints[0], [8.0, 0.0])
+
+
+def test_doorway_waypoint_goes_through_the_door():
+    gaps = plan(wall_with_door(1.6), (8.0, 2.0))
     wp = gaps.waypoints[0]
     assert gaps.found[0] and not gaps.goal_visible[0]
     assert wp[0] > 2.0 and abs(wp[1]) < 0.8 - RADIUS + 1e-9
-    # the door's gap: its inflated sides lie within the door, a robot radius in from each jamb
-    door = [j for j in range(gaps.count[0]) if gaps.valid()[0, j] and abs(gaps.side_a[0, j, 0] - 2.0) < 0.05]
+    # the door's gap: its inflated sides are directions in which the robot's disc runs through the door
+    half_angle = math.atan2(0.8, 2.0)
+    angles_a = np.arctan2(gaps.side_a[0, :, 1], gaps.side_a[0, :, 0])
+    angles_b = np.arctan2(gaps.side_b[0, :, 1], gaps.side_b[0, :, 0])
+    door = np.flatnonzero(gaps.valid()[0] & (np.abs(angles_a) < half_angle) & (np.abs(angles_b) < half_angle))
     assert len(door) == 1
-    a, b = gaps.side_a[0, door[0]], gaps.side_b[0, door[0]]
-    assert abs(a[1]) < 0.8 - RADIUS and abs(b[1]) < 0.8 - RADIUS
+    ends = 2.6 * np.stack([np.cos([angles_a[door[0]], angles_b[door[0]]]), np.sin([angles_a[door[0]], angles_b[door[0]]])], 1)
+    assert reachable(scan(wall_with_door(1.6)), ends[None], RADIUS, R).all()
+
+
+def door_crossing(wp: np.ndarray, x: float = 2.0) -> float:
+    """Where the straight run from the origin to ``wp`` crosses the line of the wall at ``x``."""
+    assert wp[0] > x
+    return float(wp[1] * x / wp[0])
 
 
 def test_doorway_waypoint_is_biased_to_the_goal_side():
-    left = plan(wall_with_door(2.4), (8.0, 4.0)).waypoints[0]
-    right = plan(wall_with_door(2.4), (8.0, -4.0)).waypoints[0]
-    assert left[0] > 2.0 and right[0] > 2.0
-    assert left[1] > 0.1 and right[1] < -0.1
-    assert abs(left[1]) <= 1.2 - RADIUS + 1e-9 and abs(right[1]) <= 1.2 - RADIUS + 1e-9
+    left = door_crossing(plan(wall_with_door(2.4), (8.0, 4.0)).waypoints[0])
+    right = door_crossing(plan(wall_with_door(2.4), (8.0, -4.0)).waypoints[0])
+    assert 0.1 < left <= 1.2 - RADIUS and -(1.2 - RADIUS) <= right < -0.1
 
 
 def test_door_seen_at_an_angle_is_merged_into_one_swept_gap():
     # jambs at 2 m and a wall 3 m behind: the range jumps up at one jamb and down at the other
     walls = [[2, -20, 2, -0.2], [2, 1.6, 2, 20], [5, -20, 5, 20]]
-    gaps = plan(walls, (4.5, 0.7))
+    gaps = plan(walls, (4.5, 3.0))
+    assert not gaps.goal_visible[0]
     kinds = gaps.kind[0, : gaps.count[0]]
     assert GAP_MERGED in kinds
     wp = gaps.waypoints[0]
-    assert 2.0 < wp[0] < 5.0 - RADIUS and -0.2 + RADIUS < wp[1] < 1.6 - RADIUS
+    assert wp[0] < 5.0 - RADIUS
+    assert -0.2 + RADIUS <= door_crossing(wp) <= 1.6 - RADIUS
 
 
 def test_corridor_waypoint_runs_along_it():
@@ -95,11 +110,12 @@ def test_blocked_corridor_offers_no_way_ahead():
 
 def test_gap_too_narrow_for_the_robot_is_not_taken():
     narrow = plan(wall_with_door(0.8), (8.0, 0.0))
+    assert not narrow.goal_visible[0]
     through = narrow.valid()[0] & (narrow.waypoint[0, :, 0] > 2.0) & (np.abs(narrow.waypoint[0, :, 1]) < 0.4)
     assert not through.any()
     assert not (narrow.waypoints[0, 0] > 2.0 and abs(narrow.waypoints[0, 1]) < 0.4)
     wide = plan(wall_with_door(1.2), (8.0, 0.0))  # just wider than the robot: taken
-    assert wide.waypoints[0, 0] > 2.0 and abs(wide.waypoints[0, 1]) < 0.6
+    assert abs(door_crossing(wide.waypoints[0])) < 0.6 - RADIUS + 1e-9
 
 
 def test_goal_in_sight_inside_a_closed_room_is_taken():

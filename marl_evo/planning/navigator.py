@@ -1,0 +1,217 @@
+"""The hierarchical navigator: global plan -> gap waypoint -> any controller driving to the waypoint.
+
+`WaypointNavigator` wraps a controller (a scripted one, a learned policy's `PolicyController`, the
+sampling MPC) and drives the agents it is given. Each step, for each driven agent, it
+
+1. takes the global plan goal from its `GlobalPlanner` (the map is rebuilt from the environment's
+   walls; the agent's own goal is the end of the plan): the farthest point of the plan's local segment
+   (within the lookahead) that is in sight on the scan, else the farthest point of that segment;
+2. scans the walls around the agent (the simulation's lidar with the same beams and range as the
+   observation, other agents left out: the waypoint planner gives a coarse route, the wrapped
+   controller avoids the crowd) and picks the gap waypoint for that plan goal;
+3. hands the wrapped controller a view of the world state in which the agent's goal is the waypoint,
+   builds the wrapped controller's own observation kind from that view, and returns its actions.
+
+Option: GA3C-CADRL sees only agents, so ``walls_as_neighbours`` adds the nearest wall points of the
+scan to its observation as standing discs (one per sector around the agent).
+
+Nothing else changes: the simulation still scores and ends episodes on the agents' real goals, and the
+wrapped controller never knows that its goal is a waypoint. A controller that accepts a ``cost_to_go``
+(the sampling MPC) also gets the global plan, as a navigation function (`PlanCost`) that replaces its
+own navigation field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+from typing import Any
+
+import numpy as np
+
+from marl_evo.controllers.base import Controller
+from marl_evo.planning.gap_planner import gap_waypoints, reachable
+from marl_evo.planning.global_planner import GlobalPlanner
+from marl_evo.sensors.ga3c import ga3c_observation
+from marl_evo.sensors.observation import observe, to_frame
+from marl_evo.world.geometry import lidar_scan
+from marl_evo.world.state import WorldState
+
+__all__ = ["WaypointNavigator"]
+
+
+class WaypointNavigator(Controller):
+    """Drives the masked agents with ``inner`` aimed at gap waypoints along global plans.
+
+    Args:
+        inner: the wrapped controller (it reads the waypoint as its goal).
+        lidar_beams, lidar_range, max_neighbours: the sensors of the simulation (the config's), for the
+            waypoint planner's scan and the wrapped controller's observation.
+        planner: the global planner (default: `GlobalPlanner()`).
+        gap_options: keyword arguments of `marl_evo.planning.gap_planner.find_gaps`.
+        walls_as_neighbours: a wrapped controller reading GA3C-CADRL observations (which hold no walls)
+            also sees the nearest walls of its scan as standing discs (see `_ga3c_with_walls`).
+    """
+
+    observation = None
+
+    def __init__(
+        self,
+        inner: Controller,
+        *,
+        lidar_beams: int = 360,
+        lidar_range: float = 6.0,
+        max_neighbours: int = 10,
+        planner: GlobalPlanner | None = None,
+        gap_options: dict[str, Any] | None = None,
+        walls_as_neighbours: bool = False,
+    ) -> None:
+        if not isinstance(inner, Controller):
+            raise TypeError(f"WaypointNavigator wraps a Controller, got {type(inner).__name__}")
+        if isinstance(inner, WaypointNavigator):
+            raise TypeError("WaypointNavigator cannot wrap another WaypointNavigator")
+        self.inner = inner
+        self.lidar_beams = int(lidar_beams)
+        self.lidar_range = float(lidar_range)
+        self.max_neighbours = int(max_neighbours)
+        self.planner = planner if planner is not None else GlobalPlanner()
+        self.gap_options = dict(gap_options or {})
+        self.min_advance = float(self.gap_options.get("min_advance", 0.3))
+        self.sight_inflation = 1.05
+        self.walls_as_neighbours = bool(walls_as_neighbours)
+        self.wall_sectors = 12
+        self.wall_disc = 0.2
+        self.wall_reach = 2.5
+        self._ranges = np.zeros((0, self.lidar_beams))
+        self._takes_plan = "cost_to_go" in inspect.signature(inner.act).parameters
+        self.waypoints: np.ndarray | None = None
+        """[E, N, 2] the last waypoint of every agent driven so far (NaN where none): for drawing."""
+        self.plan_goals: np.ndarray | None = None
+        """[E, N, 2] the last global plan goals, likewise."""
+
+    def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        self.planner.reset(envs)
+        if self.waypoints is not None and self.waypoints.shape[:2] == state.pos.shape[:2]:
+            self.waypoints[envs] = np.nan
+            self.plan_goals[envs] = np.nan
+        self.inner.reset(state, envs)
+
+    def _remember(self, state: WorldState, mask: np.ndarray, waypoints: np.ndarray, plan_goals: np.ndarray) -> None:
+        if self.waypoints is None or self.waypoints.shape[:2] != state.pos.shape[:2]:
+            self.waypoints = np.full(state.pos.shape, np.nan)
+            self.plan_goals = np.full(state.pos.shape, np.nan)
+        self.waypoints[mask] = waypoints
+        self.plan_goals[mask] = plan_goals
+
+    def waypoint_goals(self, state: WorldState, mask: np.ndarray) -> np.ndarray:
+        """The waypoints [M, 2] (world frame) of the agents in ``mask`` (``np.nonzero`` order)."""
+        e_idx, n_idx = np.nonzero(mask)
+        plan_goals = self.planner.update(state, mask)
+        pos = state.pos[e_idx, n_idx]
+        heading = state.heading[e_idx, n_idx]
+        no_discs = np.zeros(state.present.shape, bool)
+        ranges = lidar_scan(
+            state.pos, state.heading, mask, state.walls, state.n_walls, state.pos, state.radius, no_discs,
+            self.lidar_beams, self.lidar_range,
+        )[e_idx, n_idx]
+        self._ranges = ranges
+        radius = state.radius[e_idx, n_idx]
+        local = self._in_sight(e_idx, n_idx, pos, heading, ranges, radius, to_frame(plan_goals - pos, heading))
+        wp_local, _ = gap_waypoints(ranges, local, radius, self.lidar_range, **self.gap_options)
+        waypoints = pos + to_frame(wp_local, -heading)
+        self._remember(state, mask, waypoints, plan_goals)
+        return waypoints
+
+    def _ga3c_with_walls(self, view: WorldState, mask: np.ndarray) -> np.ndarray:
+        """GA3C-CADRL observations [M, 138] in which the walls also appear, as standing discs: in each of
+        ``wall_sectors`` equal sectors around the agent, a disc of ``wall_disc`` radius whose surface
+        touches the nearest scan hit of the sector within ``wall_reach``."""
+        e_idx, n_idx = np.nonzero(mask)
+        m, n = len(e_idx), view.num_agents
+        ranges = self._ranges
+        b = ranges.shape[1]
+        sectors = self.wall_sectors
+        per = b // sectors
+        r = ranges[:, : per * sectors].reshape(m, sectors, per)
+        k = np.argmin(r, axis=2)
+        dist = np.take_along_axis(r, k[..., None], axis=2)[..., 0]
+        beam = np.arange(sectors)[None, :] * per + k
+        angle = view.heading[e_idx, n_idx][:, None] + 2.0 * np.pi * beam / b
+        centre = view.pos[e_idx, n_idx][:, None, :] + (dist + self.wall_disc)[..., None] * np.stack(
+            [np.cos(angle), np.sin(angle)], axis=-1
+        )
+        seen = dist <= self.wall_reach
+        pos = np.concatenate([view.pos[e_idx], centre], axis=1)
+        vel = np.concatenate([view.vel[e_idx], np.zeros((m, sectors, 2))], axis=1)
+        heading = np.concatenate([view.heading[e_idx], np.zeros((m, sectors))], axis=1)
+        radius = np.concatenate([view.radius[e_idx], np.full((m, sectors), self.wall_disc)], axis=1)
+        v_max = np.concatenate([view.v_max[e_idx], np.zeros((m, sectors))], axis=1)
+        goal = np.concatenate([view.goal[e_idx], centre], axis=1)
+        present = np.concatenate([view.present[e_idx], seen], axis=1)
+        observers = np.zeros((m, n + sectors), bool)
+        observers[np.arange(m), n_idx] = True
+        full = ga3c_observation(pos, vel, heading, radius, v_max, goal, present, observers)
+        return full[observers]
+
+    def _in_sight(self, e_idx, n_idx, pos, heading, ranges, radius, plan_goal_local) -> np.ndarray:
+        """The global plan goal of each agent (agent frame) as the paper's planner takes it: the farthest
+        point of the plan's local segment (the plan ahead until it first leaves the lookahead) that the
+        agent can run to in a straight line; the farthest point of the segment where none is in sight."""
+        points, _ = self.planner.ahead(e_idx, n_idx, 2.0 * self.planner.lookahead, every=2)
+        local = to_frame(points - pos[:, None, :], heading[:, None])
+        dist = np.hypot(local[..., 0], local[..., 1])
+        segment = np.cumprod(dist <= self.planner.lookahead, axis=1).astype(bool)
+        # plan points keep radius + margin from the walls: a straight run to one needs only a little
+        # more than the radius; points underfoot would stall the wrapped controller
+        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, self.sight_inflation)
+        last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+        pick = local[np.arange(len(local)), last]
+        return np.where(ok.any(axis=1)[:, None], pick, plan_goal_local)
+
+    def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
+        if not mask.any():
+            return np.zeros(state.pos.shape)
+        waypoints = self.waypoint_goals(state, mask)
+        goal = state.goal.copy()
+        goal[mask] = waypoints
+        view = dataclasses.replace(state, goal=goal)
+        kind = self.inner.observation
+        if kind == "ga3c" and self.walls_as_neighbours:
+            inner_obs = self._ga3c_with_walls(view, mask)
+        elif kind:
+            inner_obs = observe(view, mask, kind, self.lidar_beams, self.lidar_range, self.max_neighbours)
+        else:
+            inner_obs = None
+        if self._takes_plan:
+            return self.inner.act(view, mask, inner_obs, cost_to_go=self.plan_cost(mask, waypoints))
+        return self.inner.act(view, mask, inner_obs)
+
+    def plan_cost(self, mask: np.ndarray, waypoints: np.ndarray) -> PlanCost:
+        """The cost-to-go of the masked agents' global plans (see `PlanCost`)."""
+        e_idx, n_idx = np.nonzero(mask)
+        points, to_go = self.planner.ahead(e_idx, n_idx, 2.0 * self.planner.lookahead)
+        # the waypoint stands in for the plan goal: same plan length to go from there
+        plan_goal = self.plan_goals[mask]
+        d = np.hypot(points[..., 0] - plan_goal[:, 0:1], points[..., 1] - plan_goal[:, 1:2])
+        at_goal = to_go[np.arange(len(d)), np.argmin(np.where(np.isfinite(d), d, np.inf), axis=1)]
+        points = np.concatenate([points, waypoints[:, None, :]], axis=1)
+        to_go = np.concatenate([to_go, at_goal[:, None]], axis=1)
+        return PlanCost(points, to_go)
+
+
+class PlanCost:
+    """A navigation function from a global plan: the cost-to-go of a point p is the least, over the plan
+    points q ahead of the agent (and its waypoint), of |p - q| + the plan length from q to the goal."""
+
+    def __init__(self, points: np.ndarray, to_go: np.ndarray) -> None:
+        self.points = points  # [M, K, 2], NaN padding
+        self.to_go = to_go  # [M, K], inf padding
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Cost-to-go [M, ...] of points [M, ..., 2]."""
+        extra = (1,) * (points.ndim - 2)
+        qx = self.points[..., 0].reshape(len(self.points), *extra, -1)
+        qy = self.points[..., 1].reshape(len(self.points), *extra, -1)
+        go = self.to_go.reshape(len(self.points), *extra, -1)
+        d = np.hypot(points[..., 0, None] - qx, points[..., 1, None] - qy)
+        return np.where(np.isfinite(go), d + go, np.inf).min(axis=-1)
