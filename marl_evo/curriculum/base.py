@@ -206,7 +206,7 @@ class Curriculum:
         """Everything needed to continue exactly, as plain data."""
         state = {
             "name": self.name,
-            "options": options_dict(self.options),
+            "options": self._settings(),
             "rng": generator_state(self.rng),
             "scoring_steps": self._scoring_steps,
             "scoring_episodes": self._scoring_episodes,
@@ -222,7 +222,7 @@ class Curriculum:
         """Restore `state_dict` (of a curriculum built from the same config)."""
         if state.get("name") != self.name:
             raise ValueError(f"curriculum state is for {state.get('name')!r}, not {self.name!r}")
-        if state.get("options") != options_dict(self.options):
+        if state.get("options") != self._settings():
             raise ValueError(f"{self.name}: the saved curriculum state was made with other options: {state.get('options')}")
         self.rng = generator_from_state(state["rng"])
         self._scoring_steps = int(state["scoring_steps"])
@@ -231,6 +231,12 @@ class Curriculum:
         self.records = int(state["records"])
         self._since = {k: (float(v) if k == "perfscore" else int(v)) for k, v in state["since"].items()}
         self._set_state(state["own"])
+
+    def _settings(self) -> dict[str, Any]:
+        """The options a saved state must match: every option except file paths (a moved checkout
+        still resumes; what was read from a file, such as the ranking, is in the state itself)."""
+        files = set(getattr(self.Options, "FILE_FIELDS", ()))
+        return {k: v for k, v in options_dict(self.options).items() if k not in files}
 
     # ------------------------------------------------------------------ for subclasses
     def _propose(self, n: int) -> list[Proposal]:

@@ -29,9 +29,9 @@ class LearnabilityOptions:
     """Options of `Learnability` (curricula/learnability.toml explains the defaults)."""
 
     refresh_every: int = 50
-    candidates: int = 40
-    scoring_episodes: int = 5
-    top_k: int = 10
+    candidates: int = 64
+    scoring_episodes: int = 4
+    top_k: int = 16
     uniform_fraction: float = 0.5
 
     def __post_init__(self) -> None:

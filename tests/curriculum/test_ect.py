@@ -102,3 +102,14 @@ def test_ect_reranking_reorders_the_variables_not_yet_trained():
     assert cur.target == "room_number"  # the current target keeps its iterations
     assert cur.queue == [n for n in reversed(DESIGN_VARIABLES) if n != "room_number"]
     assert cur.scoring_steps > 0
+
+
+def test_restart_and_steps_options():
+    cur = ect(restart=True, steps={"room_number": 3})
+    target = cur.target
+    assert cur.values[target] == (0, 2, 4)
+    learner = SyntheticLearner({n: 1.0 for n in DESIGN_VARIABLES}, skill0=5.0, seed=0)  # always succeeds
+    events = [r["event"] for r in run(cur, learner, 4, envs=24)]
+    assert events == [None, "raise", "raise", "iteration", "raise"]
+    assert cur.target == target and cur.iteration == 1 and cur.level[target] == 1  # the second iteration restarted
+    assert all(cur.level[n] == 1 for n in DESIGN_VARIABLES if n != target)
