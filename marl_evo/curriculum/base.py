@@ -59,6 +59,17 @@ class EpisodeOutcome:
     def variables(self) -> dict[str, float | int]:
         return self.config.variables()
 
+    @classmethod
+    def from_record(cls, record: Any, config: EnvConfig, source: int | None = None,
+                    training: bool = False) -> EpisodeOutcome:
+        """The outcome of an evaluation `EpisodeRecord` (`marl_evo.evaluation.rollout`)."""
+        return cls(
+            config=config, source=source, perfscore=float(record.perfscore), goal_term=float(record.goal_term),
+            wall_term=float(record.wall_term), pedestrian_term=float(record.pedestrian_term),
+            success=bool(record.success), collisions=int(record.collisions), length=int(record.steps),
+            training=training,
+        )
+
 
 class Scorer(Protocol):
     """Runs the current policy: ``episodes_per_config`` episodes on each config, seeds ``seed ..``;

@@ -172,11 +172,7 @@ class PolicyScorer:
             per = []
             for rec in results[key]:
                 r = EpisodeRecord.from_dict(rec)
-                per.append(EpisodeOutcome(
-                    config=config, source=None, perfscore=r.perfscore, goal_term=r.goal_term, wall_term=r.wall_term,
-                    pedestrian_term=r.pedestrian_term, success=r.success, collisions=r.collisions, length=r.steps,
-                    training=False,
-                ))
+                per.append(EpisodeOutcome.from_record(r, config))
                 self.steps += r.steps
                 self.episodes += 1
             out.append(per)
