@@ -139,6 +139,7 @@ _ENV_BOUNDS: dict[str, _Bound] = {
     "pedestrian_speed_spread": _Bound(0.0, 1.0),
     "random_walk_period": _Bound(0.0, 60.0, low_open=True),
     "random_walk_range": _Bound(0.0, 50.0, low_open=True),
+    "start_clearance": _Bound(0.0, 5.0),
 }
 
 
@@ -193,6 +194,9 @@ class EnvConfig:
     """Seconds between a random walker's new waypoint and speed."""
     random_walk_range: float = 3.0
     """Largest distance [m] to a random walker's next waypoint."""
+    start_clearance: float = 0.3
+    """Gap [m] kept between any two agents' start discs, and between any two goal-driven agents' goal
+    discs (the robot's and those of pedestrians with goals of their own)."""
     initial_heading: str = "random"
     """Where agents with goals point at the start: "random" or "goal" (as gym-collision-avoidance does)."""
     end_on_collision: bool = True

@@ -42,6 +42,7 @@ from marl_evo.config import EnvConfig
 from marl_evo.policies.rsl_models import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
+from marl_evo.world.placement import new_goal
 from marl_evo.world.prefetch import ScenarioPrefetcher
 from marl_evo.world.state import ROBOT
 
@@ -214,21 +215,18 @@ class CrowdVecEnv(VecEnv):
         self.episode_length_buf[torch.from_numpy(rows).to(self.device)] = 0
 
     def _respawn(self, env: int, agent: int) -> None:
-        """A new goal for a learning pedestrian that finished while its robot goes on."""
+        """A new goal for a learning pedestrian that finished while its robot goes on: 8-10 m away like its
+        first, its disc ``start_clearance`` from every other agent's goal and position."""
         s = self.sim.state
         self._respawns[env, agent] += 1
         rng = np.random.default_rng([int(self.episode_seeds[env]), agent, int(self._respawns[env, agent])])
-        config = self.sim.configs[env]
-        world_map = self.sim.scenarios[env].map
         here = s.pos[env, agent]
-        r = float(s.radius[env, agent])
-        try:
-            candidates = world_map.sample_free(rng, 16, r + 0.1)
-        except ValueError:
-            candidates = here[None].copy()
-        d = np.linalg.norm(candidates - here, axis=1)
-        ok = np.flatnonzero((d >= config.goal_distance_min) & (d <= config.goal_distance_max))
-        goal = candidates[ok[0]] if len(ok) else candidates[int(np.argmax(d))]
+        others = np.flatnonzero(s.present[env] & (np.arange(s.num_agents) != agent))
+        goal_driven = others[self.sim.has_goal[env, others]]
+        discs = np.concatenate([s.goal[env, goal_driven], s.pos[env, others]])
+        radii = np.concatenate([s.radius[env, goal_driven], s.radius[env, others]])
+        goal = new_goal(self.sim.scenarios[env].map, self.sim.configs[env], here, float(s.radius[env, agent]),
+                        discs, radii, rng)
         s.goal[env, agent] = goal
         s.finished[env, agent] = False
         self.sim.reached_ever[env, agent] = False

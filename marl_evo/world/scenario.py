@@ -12,20 +12,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 
 from marl_evo.config import EnvConfig
 from marl_evo.maps import Map, generate_map
 from marl_evo.rng import episode_generators, episode_key
 from marl_evo.world.geometry import sweep_discs
+from marl_evo.world.placement import (
+    PATH_MARGIN,
+    PlacementError,
+    describe_config,
+    separate_discs,
+    draw_start_goal,
+    goal_driven_starts_goals,
+    pedestrian_starts,
+)
+from marl_evo.world.reachability import DISC_MARGIN, robot_can_reach, robot_path
 from marl_evo.world.state import MAX_WAYPOINTS
 
-PATH_MARGIN = 0.05
-"""Extra clearance [m] kept between a walker's path and the walls."""
+START_GAP = 0.3
+"""The default gap [m] between scripted walkers' start discs (`EnvConfig.start_clearance`)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +65,20 @@ class AgentSpec:
     goal: np.ndarray
     plan: AgentPlan = field(default_factory=AgentPlan)
     wall_blocked: bool = True
+
+    @property
+    def stands(self) -> bool:
+        """A scripted agent that never moves: the static controller, or a walker whose plan has no path
+        (no room for a leg or a circle) or no speed."""
+        if self.controller not in SCRIPTED_WALKERS:
+            return False
+        if self.controller == "static":
+            return True
+        plan = self.plan
+        if plan.circle_radius > 0.0:
+            return plan.circle_omega == 0.0
+        w = plan.waypoints
+        return plan.speed_range[1] <= 0.0 or len(w) == 0 or bool(np.all(w == self.position))
 
 
 @dataclass(frozen=True)
@@ -123,7 +146,11 @@ def build_scenario(
     map_index: int | None = None,
 ) -> Scenario:
     """Draw an episode. ``pedestrian_controller`` overrides the config's scripted mix for every pedestrian
-    (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's."""
+    (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's.
+
+    Agents start ``config.start_clearance`` apart and goal-driven agents' goals keep the same gap
+    (`marl_evo.world.placement`). When some agents stand still, the pedestrians are drawn again from
+    the same stream until the robot can reach its goal around them (`marl_evo.world.reachability`)."""
     gens = episode_generators(seed)
     world_map, map_index = _map_from(config, gens, map_pool, map_index)
     robot_rng, rng = gens["robot"], gens["pedestrians"]
@@ -139,6 +166,95 @@ def build_scenario(
         max_turn=config.robot_max_turn,
         goal=goal,
     )
+    pedestrians = _draw_pedestrians(world_map, config, robot, pedestrian_controller, rng)
+    if any(a.stands for a in pedestrians):
+        pedestrians = _clear_the_way(world_map, config, robot, pedestrians, rng)
+    return Scenario(config, seed, world_map, (robot, *pedestrians), episode_key(seed), map_index)
+
+
+def _clear_the_way(world_map: Map, config: EnvConfig, robot: AgentSpec, pedestrians: list[AgentSpec],
+                   rng: np.random.Generator) -> list[AgentSpec]:
+    """The pedestrians with every standing one that closes the robot's way moved elsewhere.
+
+    Standing agents are taken in order and kept while the robot can still reach its goal around them;
+    those that would close the way are moved (drawn from ``rng``, apart from every agent as at the
+    start) off a shortest path of the robot around the kept ones, so the way stays open. Scenarios whose
+    standing agents leave the way open are unchanged."""
+    standing = [i for i, a in enumerate(pedestrians) if a.stands]
+    out = list(pedestrians)
+
+    def reachable(indices: list[int], extra: tuple[np.ndarray, float] | None = None) -> bool:
+        pos = [out[i].position for i in indices] + ([extra[0]] if extra else [])
+        rad = [out[i].radius for i in indices] + ([extra[1]] if extra else [])
+        return robot_can_reach(world_map, robot.position, robot.goal, config.robot_radius,
+                               np.array(pos).reshape(-1, 2), np.array(rad))
+
+    if reachable(standing):
+        return pedestrians
+    kept, blocking = [], []
+    for i in standing:
+        (kept if reachable(kept, (out[i].position, out[i].radius)) else blocking).append(i)
+    path = robot_path(world_map, robot.position, robot.goal, config.robot_radius,
+                      np.array([out[i].position for i in kept]).reshape(-1, 2), np.array([out[i].radius for i in kept]))
+    crowded = False
+    for i in blocking:
+        agent = out[i]
+        others = [(robot.position, robot.radius), (robot.goal, robot.radius)] + [
+            (out[j].position, out[j].radius) for j in range(len(out)) if j != i]
+        spot, apart = _open_spot(world_map, config, agent.radius, others, path, rng)
+        crowded |= not apart
+        out[i] = replace(agent, position=spot, goal=spot.copy(), plan=AgentPlan(waypoints=spot[None].copy()))
+    if crowded:  # move the standing agents apart, each kept off the robot's path
+        movable = np.array(standing)
+        fixed = [robot.position, robot.goal] + [a.position for j, a in enumerate(out) if j not in standing]
+        fixed_r = [robot.radius, robot.radius] + [a.radius for j, a in enumerate(out) if j not in standing]
+        path_r = config.robot_radius + 2 * DISC_MARGIN - config.start_clearance
+        radii = np.array([out[i].radius for i in movable])
+        moved = separate_discs(
+            world_map, np.array([out[i].position for i in movable]), radii, radii + PATH_MARGIN,
+            np.concatenate([np.array(fixed).reshape(-1, 2), path]),
+            np.concatenate([np.array(fixed_r), np.full(len(path), max(path_r, 0.0))]), config.start_clearance,
+        )
+        if moved is None:
+            raise PlacementError(
+                f"found no spots for {len(standing)} standing pedestrians that leave the robot's way open in "
+                f"{describe_config(config)}; use fewer pedestrians or wider corridors"
+            )
+        for i, q in zip(movable, moved):
+            out[i] = replace(out[i], position=q, goal=q.copy(), plan=AgentPlan(waypoints=q[None].copy()))
+    return out
+
+
+def _open_spot(world_map: Map, config: EnvConfig, radius: float, others: list[tuple[np.ndarray, float]],
+               path: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, bool]:
+    """A start for a standing agent on a 0.2 m lattice of the map's grid, far enough from the robot's
+    ``path`` that it cannot close it and its radius + margin from the walls: drawn from ``rng`` among the
+    spots ``start_clearance`` from ``others`` (then True), else the spot with the largest gap (False)."""
+    pos = np.array([p for p, _ in others]).reshape(-1, 2)
+    rad = np.array([r for _, r in others])
+    from scipy.spatial import cKDTree
+
+    wall = math.ceil((radius + PATH_MARGIN) / 0.05 - 1e-9) * 0.05  # a few cached masks, not one per radius
+    cells = np.argwhere(world_map.clearance_mask(wall)[::2, ::2]) * 2
+    spots = world_map.cell_centres(cells)
+    to_path = cKDTree(path).query(spots)[0]
+    spots = spots[to_path > radius + config.robot_radius + 2 * DISC_MARGIN]
+    if len(spots) == 0:
+        raise PlacementError(
+            f"found no spot for a standing pedestrian off the robot's way in {describe_config(config)}; "
+            "use fewer pedestrians or wider corridors"
+        )
+    gap = (np.linalg.norm(spots[:, None] - pos[None], axis=-1) - rad[None] - radius).min(axis=1)
+    apart = np.flatnonzero(gap >= config.start_clearance)
+    if len(apart):
+        return spots[apart[int(rng.integers(len(apart)))]], True
+    return spots[int(np.argmax(gap))], False
+
+
+def _draw_pedestrians(world_map: Map, config: EnvConfig, robot: AgentSpec, pedestrian_controller: str | None,
+                      rng: np.random.Generator) -> list[AgentSpec]:
+    """The pedestrians of an episode: controllers, radii, starts apart from each other and the robot,
+    scripted walkers' plans, goal-driven pedestrians' goals."""
     n = config.pedestrian_number
     names = (
         [pedestrian_controller] * n
@@ -147,10 +263,21 @@ def build_scenario(
     )
     radii = rng.uniform(config.pedestrian_radius_min, config.pedestrian_radius_max, n)
     headings = rng.uniform(-np.pi, np.pi, n)
-    starts = _pedestrian_starts(world_map, radii, [(start, config.robot_radius), (goal, config.robot_radius)], rng)
-    goals = starts.copy()
-    plans: list[AgentPlan] = [AgentPlan(waypoints=p[None].copy()) for p in starts]
     kinds = np.array(names, dtype=object)
+    scripted = np.array([name in SCRIPTED_WALKERS for name in names], dtype=bool)
+    robot_discs = [(robot.position, robot.radius), (robot.goal, robot.radius)]
+    starts = np.zeros((n, 2))
+    starts[scripted] = _pedestrian_starts(world_map, radii[scripted], robot_discs, rng,
+                                          gap=config.start_clearance, config=config)
+    goals = starts.copy()
+    driven = np.flatnonzero(~scripted)
+    if len(driven):
+        starts[driven], goals[driven] = goal_driven_starts_goals(
+            world_map, config, radii[driven],
+            [(robot.position, robot.radius)] + [(starts[i], float(radii[i])) for i in np.flatnonzero(scripted)],
+            [(robot.goal, robot.radius)], rng,
+        )
+    plans: list[AgentPlan] = [AgentPlan(waypoints=p[None].copy()) for p in starts]
     mean, spread = config.pedestrian_speed, config.pedestrian_speed_spread
     walkers = WalkerPaths(world_map)
     linear = np.flatnonzero(kinds == "linear")
@@ -163,26 +290,23 @@ def build_scenario(
     walk = np.flatnonzero(kinds == "random_walk")
     for i, plan in zip(walk, walkers.random_walk(starts[walk], radii[walk], config, rng)):
         plans[i] = plan
-    agents = [robot]
+    agents = []
     for i, name in enumerate(names):
-        scripted = name in SCRIPTED_WALKERS
-        if not scripted:  # a policy or a classical model: a goal of its own, drawn like the robot's
-            starts[i], goals[i] = draw_start_goal(world_map, config, rng)
-            if config.initial_heading == "goal":
-                headings[i] = _toward(starts[i], goals[i])
+        if not scripted[i] and config.initial_heading == "goal":
+            headings[i] = _toward(starts[i], goals[i])
         agents.append(
             AgentSpec(
                 controller=name,
                 position=starts[i],
                 heading=float(headings[i]),
                 radius=float(radii[i]),
-                v_max=(mean * (1 + spread) if name in ("circle", "random_walk") else mean) if scripted else mean,
-                max_turn=np.pi if scripted else config.robot_max_turn,
+                v_max=(mean * (1 + spread) if name in ("circle", "random_walk") else mean) if scripted[i] else mean,
+                max_turn=np.pi if scripted[i] else config.robot_max_turn,
                 goal=goals[i],
                 plan=plans[i],
             )
         )
-    return Scenario(config, seed, world_map, tuple(agents), episode_key(seed), map_index)
+    return agents
 
 
 def _toward(a: np.ndarray, b: np.ndarray) -> float:
@@ -193,87 +317,12 @@ SCRIPTED_WALKERS = frozenset({"static", "linear", "circle", "random_walk"})
 """Controllers that follow a drawn plan; every other controller gets a goal of its own."""
 
 
-def draw_start_goal(
-    world_map: Map, config: EnvConfig, rng: np.random.Generator, tries: int = 50
-) -> tuple[np.ndarray, np.ndarray]:
-    """A start and a goal whose straight distance lies in [goal_distance_min, goal_distance_max], both
-    with the robot's clearance (+0.1 m); the map is connected for such a disc, so the goal is reachable.
-    A map too small for goal_distance_min gives the farthest pair found within goal_distance_max."""
-    clearance = config.robot_radius + 0.1
-    lo, hi = config.goal_distance_min, config.goal_distance_max
-    best, best_d = None, -1.0
-    for _ in range(tries):
-        points = world_map.sample_free(rng, 32, clearance)
-        start, goals = points[0], points[1:]
-        d = np.linalg.norm(goals - start, axis=1)
-        ok = np.flatnonzero((d >= lo) & (d <= hi))
-        if len(ok):
-            return start, goals[ok[0]]
-        d = np.where(d <= hi, d, -1.0)
-        if d.max() > best_d:
-            best, best_d = (start, goals[int(np.argmax(d))]), float(d.max())
-    if best is None:
-        raise RuntimeError(f"no start and goal within {hi:g} m found in a {world_map.family} map")
-    return best
-
-
 def _pedestrian_starts(
-    world_map: Map, radii: np.ndarray, taken: list[tuple[np.ndarray, float]], rng: np.random.Generator
+    world_map: Map, radii: np.ndarray, taken: list[tuple[np.ndarray, float]], rng: np.random.Generator,
+    gap: float = START_GAP, config: EnvConfig | None = None,
 ) -> np.ndarray:
-    """Start points with each walker's clearance, kept apart from the robot's start and goal and from each
-    other where space allows."""
-    n = len(radii)
-    if n == 0:
-        return np.zeros((0, 2))
-    clearance = float(radii.max()) + PATH_MARGIN
-    candidates = world_map.sample_free(rng, 4 * n + 8, clearance)
-    taken_pos = np.array([p for p, _ in taken], dtype=np.float64).reshape(-1, 2)
-    taken_r = np.array([r for _, r in taken], dtype=np.float64)
-    return candidates[_pick_apart(candidates, taken_pos, taken_r, np.asarray(radii, dtype=np.float64), START_GAP)]
-
-
-START_GAP = 0.3
-"""Gap [m] kept between pedestrians' start discs (and the robot's start and goal) where space allows."""
-
-
-@njit(cache=True, error_model="numpy")
-def _pick_apart(candidates, taken_pos, taken_r, radii, gap):  # pragma: no cover - compiled
-    """Greedy picks, one per radius in order: the first unused candidate whose disc keeps ``gap`` from
-    every disc placed so far (the taken ones first), else the first unused one (else candidate 0)."""
-    m, t, n = len(candidates), len(taken_r), len(radii)
-    placed = np.empty((t + n, 2))
-    placed_r = np.empty(t + n)
-    placed[:t] = taken_pos
-    placed_r[:t] = taken_r
-    used = np.zeros(m, np.bool_)
-    picks = np.empty(n, np.int64)
-    k = t
-    for i in range(n):
-        r = radii[i]
-        pick = -1
-        first_unused = -1
-        for c in range(m):
-            if used[c]:
-                continue
-            if first_unused < 0:
-                first_unused = c
-            ok = True
-            for j in range(k):
-                d = math.hypot(candidates[c, 0] - placed[j, 0], candidates[c, 1] - placed[j, 1])
-                if not d >= r + placed_r[j] + gap:
-                    ok = False
-                    break
-            if ok:
-                pick = c
-                break
-        if pick < 0:
-            pick = first_unused if first_unused >= 0 else 0
-        used[pick] = True
-        picks[i] = pick
-        placed[k] = candidates[pick]
-        placed_r[k] = r
-        k += 1
-    return picks
+    """Start points of scripted walkers (see `marl_evo.world.placement.pedestrian_starts`)."""
+    return pedestrian_starts(world_map, radii, taken, rng, gap, config)
 
 
 class WalkerPaths:
