@@ -139,8 +139,9 @@ class GlobalPlanner:
     """Plans of many agents on their environments' maps, with progress tracking and plan goals.
 
     Args:
-        margin: extra clearance [m] over the agent's radius that the plan keeps from walls (the maps are
-            connected for the robot's radius + 0.1 m).
+        margin: extra clearance [m] over the agent's radius that the plan keeps from walls where it can;
+            where no path keeps it, 0.1 m (every generated map is connected for the robot's radius +
+            0.1 m), then none.
         lookahead: the plan goal is the farthest plan point within this straight distance [m].
         corridor: replan when the agent is farther than this [m] from its plan.
         spacing: distance [m] between resampled plan points.
@@ -172,7 +173,11 @@ class GlobalPlanner:
     def _plan(self, state: WorldState, e: int, n: int) -> _Plan:
         world = map_from_walls(state.walls[e, : state.n_walls[e]])
         goal = state.goal[e, n]
-        path = plan_path(world, state.pos[e, n], goal, float(state.radius[e, n]) + self.margin)
+        path = None
+        for margin in sorted({self.margin, min(self.margin, 0.1), 0.0}, reverse=True):
+            path = plan_path(world, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
+            if path is not None:
+                break
         found = path is not None
         points = resample(path, self.spacing) if found else goal[None].copy()
         return _Plan(int(state.key[e]), (float(goal[0]), float(goal[1])), points, 0, found)

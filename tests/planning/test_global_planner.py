@@ -143,3 +143,13 @@ def test_new_episode_or_goal_replans_and_no_path_falls_back_to_the_goal():
     assert planner.plans[(0, 0)].found
     planner.reset(np.array([0]))
     assert planner.plans == {}
+
+
+def test_margin_falls_back_where_the_map_is_too_narrow_for_it():
+    # a corridor 1.4 m wide (the narrowest the generator builds): 0.7 m clearance at its centre
+    world = Map(box(0, 0, 4, 4).union(box(4, 1.3, 6, 2.7)).union(box(6, 0, 10, 4)), "test")
+    state = state_on(world, (2, 2), (8, 2))
+    planner = GlobalPlanner(margin=0.4)
+    planner.update(state, np.ones((1, 1), bool))
+    assert planner.plans[(0, 0)].found
+    assert plan_path(world, (2, 2), (8, 2), 0.9) is None
