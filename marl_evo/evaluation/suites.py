@@ -1,0 +1,289 @@
+"""The paper's experiment suites (static, dynamic, complex) as data, run for any policy specs.
+
+A suite file (``envs/suites/NAME.toml``) names a metric, the runs per cell, a seed, a ``[base]`` of
+`EnvConfig` fields, and ``[[cells]]``, each with its config fields and the paper's figures. How a run
+starts (``start``):
+
+* ``"longest"``: the robot travels the longest shortest path of the cell's map (cached map 0 of its
+  config), one map and path per cell, each run with its own episode seed;
+* ``"config"``: every run draws its episode from its seed, as any evaluation does;
+* ``"fixed"``: ``goals`` fixed start-goal pairs per map (drawn once from the suite seed), each run
+  with its own pedestrians; pedestrians that would start on the robot's fixed start are left out.
+
+Where a path cannot be walked in the suite's time limit at the robot's speed, the limit becomes
+``time_factor`` x path length / speed (reported per cell). Collisions are events (entering contact with
+a wall or another agent), counted and going on, as in every evaluation; close calls are entering
+within the PerfScore distance (0.3 m) of another agent, the paper's "too close" count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marl_evo.config import EnvConfig
+from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
+from marl_evo.policies.registry import RobotPolicy, load
+from marl_evo.simulation import CrowdSimulation
+from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal
+from marl_evo.world.state import ROBOT
+
+__all__ = ["SUITE_NAMES", "Suite", "SuiteCell", "load_suite", "run_suite", "suite_path"]
+
+SUITE_NAMES = ("static", "dynamic", "complex")
+_STARTS = ("longest", "config", "fixed")
+_METRICS = ("success", "collisions")
+_SUITE_KEYS = {"name", "metric", "runs", "seed", "start", "goals", "time_limit", "time_factor", "paper_methods",
+               "paper_runs", "base", "cells"}
+_CELL_KEYS = {"name", "config", "paper", "paper_collisions"}
+_PATH_CLEARANCE = 0.1
+"""Extra clearance [m] over the robot's radius of the paths the suites send the robot along."""
+
+
+@dataclass(frozen=True)
+class SuiteCell:
+    """One row of a suite's table: a config and the paper's figures for it (per goal where there are goals)."""
+
+    name: str
+    config: EnvConfig
+    paper: tuple[Any, ...] = ()
+    paper_collisions: tuple[Any, ...] = ()
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A suite file, validated (see the module docstring)."""
+
+    name: str
+    metric: str
+    runs: int
+    seed: int
+    start: str
+    cells: tuple[SuiteCell, ...]
+    goals: int = 1
+    time_limit: float = 30.0
+    time_factor: float = 1.5
+    paper_methods: tuple[str, ...] = ()
+    paper_runs: int = 10
+
+
+def suite_path(name: str) -> Path:
+    """The file of a named suite (``envs/suites/NAME.toml`` beside the package), or ``name`` as a path."""
+    if name in SUITE_NAMES:
+        return Path(__file__).resolve().parents[2] / "envs" / "suites" / f"{name}.toml"
+    return Path(name)
+
+
+def load_suite(name_or_path: str | Path) -> Suite:
+    """A suite by name (static, dynamic, complex) or TOML path; unknown keys and bad values raise ValueError."""
+    path = suite_path(str(name_or_path))
+    if not path.is_file():
+        raise ValueError(f"suite {str(name_or_path)!r}: no such file {str(path)!r}; expected one of {SUITE_NAMES} or a TOML path")
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    unknown = sorted(set(data) - _SUITE_KEYS)
+    if unknown:
+        raise ValueError(f"suite {path.name}: unknown keys {unknown}; allowed: {sorted(_SUITE_KEYS)}")
+    metric, start = data.get("metric", "success"), data.get("start", "config")
+    if metric not in _METRICS:
+        raise ValueError(f"suite {path.name}: metric = {metric!r}; expected one of {_METRICS}")
+    if start not in _STARTS:
+        raise ValueError(f"suite {path.name}: start = {start!r}; expected one of {_STARTS}")
+    for key in ("runs", "goals", "paper_runs"):
+        value = data.get(key, 1)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"suite {path.name}: {key} = {value!r}; expected a positive integer")
+    base = dict(data.get("base", {}))
+    cells = []
+    for raw in data.get("cells", []):
+        bad = sorted(set(raw) - _CELL_KEYS)
+        if bad:
+            raise ValueError(f"suite {path.name}: cell {raw.get('name')!r}: unknown keys {bad}; allowed: {sorted(_CELL_KEYS)}")
+        fields = {**base, **raw.get("config", {})}
+        try:
+            config = EnvConfig(**fields)
+        except TypeError as exc:
+            raise ValueError(f"suite {path.name}: cell {raw.get('name')!r}: {exc}") from None
+        cells.append(SuiteCell(str(raw["name"]), config, tuple(raw.get("paper", ())), tuple(raw.get("paper_collisions", ()))))
+    if not cells:
+        raise ValueError(f"suite {path.name}: no [[cells]]")
+    return Suite(
+        name=str(data.get("name", path.stem)), metric=metric, runs=int(data.get("runs", 100)),
+        seed=int(data.get("seed", 0)), start=start, cells=tuple(cells), goals=int(data.get("goals", 1)),
+        time_limit=float(data.get("time_limit", 30.0)), time_factor=float(data.get("time_factor", 1.5)),
+        paper_methods=tuple(data.get("paper_methods", ())), paper_runs=int(data.get("paper_runs", 10)),
+    )
+
+
+# ------------------------------------------------------------------------------------------ episodes
+@dataclass(frozen=True)
+class _Task:
+    """Runs of one (cell, goal): their config and scenarios."""
+
+    cell: SuiteCell
+    goal: int
+    config: EnvConfig
+    scenarios: tuple[Scenario, ...]
+    path_length: float | None
+    dropped: int  # pedestrians left out where they would start on the robot's fixed start
+
+
+def _limit(suite: Suite, config: EnvConfig, length: float) -> EnvConfig:
+    need = suite.time_factor * length / config.robot_speed
+    return config.replace(time_limit=float(math.ceil(need)) if need > suite.time_limit else suite.time_limit,
+                          end_on_collision=False)
+
+
+def _with_robot(scenario: Scenario, start: np.ndarray, goal: np.ndarray) -> tuple[Scenario, int]:
+    robot = dataclasses.replace(scenario.agents[ROBOT], position=np.asarray(start, float), goal=np.asarray(goal, float))
+    gap = scenario.config.start_clearance
+    keep = [a for a in scenario.agents[1:]
+            if np.hypot(*(a.position - robot.position)) >= a.radius + robot.radius + gap]
+    return dataclasses.replace(scenario, agents=(robot, *keep)), len(scenario.agents) - 1 - len(keep)
+
+
+def _tasks(suite: Suite, runs: int, cells: Sequence[SuiteCell]) -> list[_Task]:
+    tasks = []
+    seeds = range(suite.seed, suite.seed + runs)
+    for ci, cell in enumerate(cells):
+        base = cell.config.replace(end_on_collision=False, time_limit=suite.time_limit)
+        if suite.start == "config":
+            tasks.append(_Task(cell, 0, base, tuple(build_scenario(base, s) for s in seeds), None, 0))
+            continue
+        world = cached_map(base, 0)
+        clearance = base.robot_radius + _PATH_CLEARANCE
+        if suite.start == "longest":
+            pairs = [world.longest_shortest_path(clearance)]
+        else:
+            rng = np.random.default_rng([suite.seed, ci])
+            pairs = []
+            for _ in range(suite.goals):
+                a, b = draw_start_goal(world, base, rng)
+                pairs.append((a, b, world.shortest_path_length(a, b, clearance)))
+        for k, (a, b, length) in enumerate(pairs):
+            config = _limit(suite, base, length)
+            built, dropped = [], 0
+            for s in seeds:
+                scenario, gone = _with_robot(build_scenario(config, s, map_index=0), a, b)
+                built.append(scenario)
+                dropped += gone
+            tasks.append(_Task(cell, k, config, tuple(built), float(length), dropped))
+    return tasks
+
+
+def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], num_envs: int,
+         record: int | None = None) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
+    """Run the scenarios (batched ``num_envs`` at a time); per-run outcomes, and the trajectory of run
+    ``record`` (robot and pedestrian positions, the navigator's waypoints where it has them)."""
+    ctrl = policy.as_controller()
+    e = min(num_envs, len(scenarios))
+    sim = CrowdSimulation(config, e, controllers={policy.controller_key: ctrl}, robot_controller=policy.controller_key)
+    slot = np.arange(e)
+    sim.reset([scenarios[i].seed for i in range(e)], None, scenarios=list(scenarios[:e]))
+    upcoming = e
+    running = np.ones(e, bool)
+    walls, peds, close = (np.zeros(e, np.int64) for _ in range(3))
+    near_before = sim.state.pair_clearance[:, ROBOT].min(axis=1) <= NEAR_DISTANCE
+    out: dict[int, dict[str, Any]] = {}
+    trace: dict[str, list] | None = {"robot": [], "others": [], "waypoints": []} if record is not None else None
+
+    def log(env: int) -> None:
+        s = sim.state
+        trace["robot"].append(s.pos[env, ROBOT].copy())
+        trace["others"].append(s.pos[env, 1 : int(s.present[env].sum())].copy())
+        wp = getattr(ctrl, "waypoints", None)
+        trace["waypoints"].append(None if wp is None else wp[env, ROBOT].copy())
+
+    if trace is not None and record < e:
+        log(int(np.flatnonzero(slot == record)[0]))
+    while running.any():
+        result = sim.step()
+        near = result.dynamic_clearance[:, ROBOT] <= NEAR_DISTANCE
+        walls += result.wall_collision[:, ROBOT] & running
+        peds += result.pedestrian_collision[:, ROBOT] & running
+        close += near & ~near_before & running
+        near_before = near
+        if trace is not None and (slot == record).any() and running[slot == record].all():
+            log(int(np.flatnonzero(slot == record)[0]))
+        finished = np.flatnonzero(result.done[:, ROBOT] & running)
+        for env in finished:
+            item = int(slot[env])
+            out[item] = {
+                "seed": scenarios[item].seed, "reached": bool(sim.reached_ever[env, ROBOT]),
+                "steps": int(sim.state.step_count[env]), "wall_collisions": int(walls[env]),
+                "pedestrian_collisions": int(peds[env]), "close_calls": int(close[env]),
+            }
+            out[item]["success"] = bool(out[item]["reached"] and walls[env] + peds[env] == 0)
+        fresh = finished[: max(0, len(scenarios) - upcoming)]
+        running[finished[len(fresh):]] = False
+        if len(fresh):
+            slot[fresh] = np.arange(upcoming, upcoming + len(fresh))
+            upcoming += len(fresh)
+            sim.reset([scenarios[i].seed for i in slot[fresh]], fresh, scenarios=[scenarios[i] for i in slot[fresh]])
+            walls[fresh] = peds[fresh] = close[fresh] = 0
+            near_before[fresh] = sim.state.pair_clearance[fresh, ROBOT].min(axis=1) <= NEAR_DISTANCE
+            if trace is not None and record in slot[fresh].tolist():
+                log(int(np.flatnonzero(slot == record)[0]))
+    example = None
+    if trace is not None:
+        s = scenarios[record]
+        example = {"walls": s.map.walls.copy(), "start": s.agents[ROBOT].position, "goal": s.agents[ROBOT].goal,
+                   "robot": np.array(trace["robot"]), "others": trace["others"],
+                   "waypoints": [w for w in trace["waypoints"] if w is not None]}
+    return [out[i] for i in range(len(scenarios))], example
+
+
+def _summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    n = len(runs)
+    k = sum(r["success"] for r in runs)
+    low, high = wilson_interval(k, n)
+    collisions = [r["wall_collisions"] + r["pedestrian_collisions"] for r in runs]
+    return {
+        "runs": n,
+        "success": {"rate": k / n, "low": low, "high": high, "count": k},
+        "reached": sum(r["reached"] for r in runs) / n,
+        "collisions_total": int(sum(collisions)),
+        "collisions_per_run": float(np.mean(collisions)),
+        "close_calls_total": int(sum(r["close_calls"] for r in runs)),
+    }
+
+
+def run_suite(
+    suite: Suite, policies: Sequence[str], *, quick: bool = False, num_envs: int = 16,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Every policy spec on every cell (and goal) of the suite: per-cell summaries, per-run outcomes and
+    one example run per cell for each policy. ``quick``: 2 runs of the first cell only (a smoke run)."""
+    runs = 2 if quick else suite.runs
+    cells = suite.cells[:1] if quick else suite.cells
+    specs = list(policies)
+    if not specs:
+        raise ValueError("run_suite: no policy specs")
+    loaded = {spec: load(spec, cells[0].config) for spec in specs}  # bad specs fail before any work
+    tasks = _tasks(suite, runs, cells)
+    rows = []
+    for task in tasks:
+        row = {"cell": task.cell.name, "goal": task.goal, "time_limit": task.config.time_limit,
+               "path_length": task.path_length, "pedestrians_left_out": task.dropped, "policies": {}}
+        for spec in specs:
+            outcomes, example = _run(loaded[spec], task.config, task.scenarios, num_envs, record=0)
+            row["policies"][spec] = {"summary": _summary(outcomes), "runs": outcomes, "example": example}
+            if progress is not None:
+                s = row["policies"][spec]["summary"]
+                goal = f" goal {task.goal + 1}" if suite.start == "fixed" else ""
+                progress(f"{suite.name}: {task.cell.name}{goal}: {spec}: success {s['success']['rate']:.0%}, "
+                         f"collisions {s['collisions_total']}")
+        paper = task.cell.paper[task.goal] if suite.goals > 1 and task.cell.paper else task.cell.paper
+        paper_c = task.cell.paper_collisions[task.goal] if task.cell.paper_collisions else ()
+        row["paper"] = list(paper) if isinstance(paper, (list, tuple)) else paper
+        row["paper_collisions"] = list(paper_c)
+        rows.append(row)
+    return {"suite": suite.name, "metric": suite.metric, "runs": runs, "seed": suite.seed, "start": suite.start,
+            "quick": quick, "policies": specs, "paper_methods": list(suite.paper_methods),
+            "paper_runs": suite.paper_runs, "rows": rows}
