@@ -27,8 +27,10 @@ frame, and returns a local waypoint. Steps, per scan:
    exp(-(clearance - r) / ``obstacle_scale``), clearance being its distance to the nearest scan hit.
 
 When the goal is in sight (a disc of ``inflation`` x r can run straight to it without touching a scan
-hit) it is the waypoint, whatever the gaps; when no gap survives and the goal is not in sight, the goal is
-returned and ``found`` is False. The kernel is compiled (numba), one scan
+hit) it is the waypoint, whatever the gaps. When no gap survives and the goal is not in sight (an agent
+pressed against a wall, a dead end), ``found`` is False and the waypoint is the end, nearest the goal,
+of the straight runs of up to 1 m (72 directions) the agent can make: it slides along the wall or backs
+out rather than pushing into it. The kernel is compiled (numba), one scan
 after the other.
 """
 
@@ -281,6 +283,24 @@ def _plan_scan(ranges, max_range, r, gx, gy, inflation, reduce_angle, obstacle_w
 
 
 @njit(cache=True)
+def _escape(ranges, max_range, r, rho, gx, gy, reach, directions):
+    """Where no gap serves: of ``directions`` straight runs of at most ``reach`` metres that the agent can
+    make (see `_ray_clear`), the end nearest the goal; the goal itself if none can be made."""
+    bx, by = gx, gy
+    best = np.inf
+    for k in range(directions):
+        theta = 2.0 * math.pi * k / directions
+        t = min(_ray_clear(ranges, max_range, r, rho, theta), reach)
+        if t < 0.05:
+            continue
+        px, py = t * math.cos(theta), t * math.sin(theta)
+        d = math.hypot(px - gx, py - gy)
+        if d < best:
+            best, bx, by = d, px, py
+    return bx, by
+
+
+@njit(cache=True)
 def _plan_all(ranges, max_range, radius, goals, inflation, reduce_angle, obstacle_weight, obstacle_scale,
               min_advance, beams, kind, side_a, side_b, wp, cost, count, waypoints, found, visible):
     m = ranges.shape[0]
@@ -303,7 +323,9 @@ def _plan_all(ranges, max_range, radius, goals, inflation, reduce_angle, obstacl
             waypoints[i, 0], waypoints[i, 1] = wp[i, best, 0], wp[i, best, 1]
             found[i] = True
         else:
-            waypoints[i, 0], waypoints[i, 1] = goals[i, 0], goals[i, 1]
+            waypoints[i, 0], waypoints[i, 1] = _escape(
+                ranges[i], max_range, radius[i], radius[i] * inflation, goals[i, 0], goals[i, 1], 1.0, 72
+            )
             found[i] = False
 
 

@@ -163,3 +163,15 @@ def test_bad_input_is_refused():
         find_gaps(np.ones(10), np.zeros((1, 2)), RADIUS, R)
     with pytest.raises(ValueError, match="max_range"):
         find_gaps(np.ones((1, 36)), np.zeros((1, 2)), RADIUS, 0.0)
+
+
+def test_agent_pressed_against_a_corner_slides_off_it_towards_the_goal():
+    # the goal lies past a wall corner that touches the agent: no gap takes it there, so the waypoint is
+    # a short straight run the agent can make, off the corner and nearer the goal (not through the wall)
+    walls = [[0.5, 0.0, 0.5, 5.0], [0.5, 0.0, 5.0, 0.0]]
+    gaps = plan(walls, (3.0, 3.0), pos=(0.0, -0.5))
+    wp = gaps.waypoints[0]
+    assert not gaps.found[0] and not gaps.goal_visible[0]
+    assert np.hypot(*wp) <= 1.0 + 1e-9
+    assert reachable(scan(walls, pos=(0.0, -0.5)), wp[None, None], RADIUS, R).all()
+    assert np.hypot(*(wp - (3.0, 3.0))) < np.hypot(3.0, 3.0)
