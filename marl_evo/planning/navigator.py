@@ -37,7 +37,17 @@ from marl_evo.sensors.observation import observe, to_frame
 from marl_evo.world.geometry import lidar_scan
 from marl_evo.world.state import WorldState
 
-__all__ = ["WaypointNavigator"]
+__all__ = ["PlanCost", "WaypointNavigator"]
+
+SIGHT_INFLATION = 1.05
+"""A plan point is in sight when a disc of this x the agent's radius runs straight to it on the scan (the
+plan itself keeps radius + margin from the walls)."""
+WALL_SECTORS = 12
+"""Walls as neighbours: one standing disc per sector of this many equal sectors around the agent..."""
+WALL_DISC = 0.2
+"""... of this radius [m], its surface on the sector's nearest scan hit ..."""
+WALL_REACH = 2.5
+"""... when that hit is within this range [m]."""
 
 
 class WaypointNavigator(Controller):
@@ -77,12 +87,7 @@ class WaypointNavigator(Controller):
         self.planner = planner if planner is not None else GlobalPlanner()
         self.gap_options = dict(gap_options or {})
         self.min_advance = float(self.gap_options.get("min_advance", 0.3))
-        self.sight_inflation = 1.05
         self.walls_as_neighbours = bool(walls_as_neighbours)
-        self.wall_sectors = 12
-        self.wall_disc = 0.2
-        self.wall_reach = 2.5
-        self._ranges = np.zeros((0, self.lidar_beams))
         self._takes_plan = "cost_to_go" in inspect.signature(inner.act).parameters
         self.waypoints: np.ndarray | None = None
         """[E, N, 2] the last waypoint of every agent driven so far (NaN where none): for drawing."""
@@ -105,6 +110,10 @@ class WaypointNavigator(Controller):
 
     def waypoint_goals(self, state: WorldState, mask: np.ndarray) -> np.ndarray:
         """The waypoints [M, 2] (world frame) of the agents in ``mask`` (``np.nonzero`` order)."""
+        return self._waypoints(state, mask)[0]
+
+    def _waypoints(self, state: WorldState, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(waypoints [M, 2], the walls-only scans [M, B] they were planned on)."""
         e_idx, n_idx = np.nonzero(mask)
         plan_goals = self.planner.update(state, mask)
         pos = state.pos[e_idx, n_idx]
@@ -114,37 +123,35 @@ class WaypointNavigator(Controller):
             state.pos, state.heading, mask, state.walls, state.n_walls, state.pos, state.radius, no_discs,
             self.lidar_beams, self.lidar_range,
         )[e_idx, n_idx]
-        self._ranges = ranges
         radius = state.radius[e_idx, n_idx]
         local = self._in_sight(e_idx, n_idx, pos, heading, ranges, radius, to_frame(plan_goals - pos, heading))
         wp_local, _ = gap_waypoints(ranges, local, radius, self.lidar_range, **self.gap_options)
         waypoints = pos + to_frame(wp_local, -heading)
         self._remember(state, mask, waypoints, plan_goals)
-        return waypoints
+        return waypoints, ranges
 
-    def _ga3c_with_walls(self, view: WorldState, mask: np.ndarray) -> np.ndarray:
-        """GA3C-CADRL observations [M, 138] in which the walls also appear, as standing discs: in each of
-        ``wall_sectors`` equal sectors around the agent, a disc of ``wall_disc`` radius whose surface
-        touches the nearest scan hit of the sector within ``wall_reach``."""
+    def _ga3c_with_walls(self, view: WorldState, mask: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+        """GA3C-CADRL observations [M, 138] in which the walls of the scans ``ranges`` [M, B] also appear,
+        as standing discs: in each of `WALL_SECTORS` equal sectors around the agent, a disc of `WALL_DISC`
+        radius whose surface touches the sector's nearest scan hit, if that is within `WALL_REACH`."""
         e_idx, n_idx = np.nonzero(mask)
         m, n = len(e_idx), view.num_agents
-        ranges = self._ranges
         b = ranges.shape[1]
-        sectors = self.wall_sectors
+        sectors = WALL_SECTORS
         per = b // sectors
         r = ranges[:, : per * sectors].reshape(m, sectors, per)
         k = np.argmin(r, axis=2)
         dist = np.take_along_axis(r, k[..., None], axis=2)[..., 0]
         beam = np.arange(sectors)[None, :] * per + k
         angle = view.heading[e_idx, n_idx][:, None] + 2.0 * np.pi * beam / b
-        centre = view.pos[e_idx, n_idx][:, None, :] + (dist + self.wall_disc)[..., None] * np.stack(
+        centre = view.pos[e_idx, n_idx][:, None, :] + (dist + WALL_DISC)[..., None] * np.stack(
             [np.cos(angle), np.sin(angle)], axis=-1
         )
-        seen = dist <= self.wall_reach
+        seen = dist <= WALL_REACH
         pos = np.concatenate([view.pos[e_idx], centre], axis=1)
         vel = np.concatenate([view.vel[e_idx], np.zeros((m, sectors, 2))], axis=1)
         heading = np.concatenate([view.heading[e_idx], np.zeros((m, sectors))], axis=1)
-        radius = np.concatenate([view.radius[e_idx], np.full((m, sectors), self.wall_disc)], axis=1)
+        radius = np.concatenate([view.radius[e_idx], np.full((m, sectors), WALL_DISC)], axis=1)
         v_max = np.concatenate([view.v_max[e_idx], np.zeros((m, sectors))], axis=1)
         goal = np.concatenate([view.goal[e_idx], centre], axis=1)
         present = np.concatenate([view.present[e_idx], seen], axis=1)
@@ -163,7 +170,7 @@ class WaypointNavigator(Controller):
         segment = np.cumprod(dist <= self.planner.lookahead, axis=1).astype(bool)
         # plan points keep radius + margin from the walls: a straight run to one needs only a little
         # more than the radius; points underfoot would stall the wrapped controller
-        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, self.sight_inflation)
+        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, SIGHT_INFLATION)
         last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
         pick = local[np.arange(len(local)), last]
         return np.where(ok.any(axis=1)[:, None], pick, plan_goal_local)
@@ -171,13 +178,13 @@ class WaypointNavigator(Controller):
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         if not mask.any():
             return np.zeros(state.pos.shape)
-        waypoints = self.waypoint_goals(state, mask)
+        waypoints, ranges = self._waypoints(state, mask)
         goal = state.goal.copy()
         goal[mask] = waypoints
         view = dataclasses.replace(state, goal=goal)
         kind = self.inner.observation
         if kind == "ga3c" and self.walls_as_neighbours:
-            inner_obs = self._ga3c_with_walls(view, mask)
+            inner_obs = self._ga3c_with_walls(view, mask, ranges)
         elif kind:
             inner_obs = observe(view, mask, kind, self.lidar_beams, self.lidar_range, self.max_neighbours)
         else:
