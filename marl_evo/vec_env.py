@@ -26,6 +26,15 @@ reached with no collision event), collision (any event), timeout, length [steps]
 terms. Episode seeds come from one root ``seed`` (a numpy Generator drawing seeds >= 2**31, so that
 they never coincide with evaluation seeds 0, 1, ...), so a run is reproducible; `get_state` and
 `set_state` capture everything needed to continue a run exactly.
+
+With a ``curriculum`` (`marl_evo.curriculum.Curriculum`), the curriculum decides the config of every
+episode: each slot whose episode ended gets ``curriculum.propose(k)`` (slots in order, after the
+finished episodes went to ``curriculum.observe`` as `EpisodeOutcome`s: config, source, PerfScore and
+its terms, success, collisions, length). The slots' configs and proposal sources are then part of
+`get_state`. Prefetching is off with a curriculum: the config of an upcoming episode is known only
+when it starts (the curriculum may change between the episode that ends and the next), so scenarios
+cannot be drawn ahead honestly. A curriculum that has not had its first ``update`` yet cannot
+propose: the environment then starts no episode (observations are zeros) until `reset` is called.
 """
 
 from __future__ import annotations
@@ -69,6 +78,8 @@ _SIM_BOOKKEEPING = ("has_goal", "prev_goal_distance", "in_wall_contact", "in_ove
 _STATE_KEYS = frozenset(
     ("world", "sim", "episode_seeds", "respawns", "acc", "episode_length_buf", "seed_rng", "upcoming_seeds", "cfg")
 )
+_CURRICULUM_KEYS = frozenset(("configs", "sources"))
+"""Extra state keys with a curriculum: each slot's config (``EnvConfig.to_dict``) and proposal source."""
 
 
 def _checked(saved: Any, current: dict[str, np.ndarray], num_envs: int | None, prefix: str) -> dict[str, np.ndarray]:
@@ -104,7 +115,11 @@ class CrowdVecEnv(VecEnv):
         device: where the returned tensors live (the simulation runs on the CPU).
         prefetch: draw the next episodes' scenarios ahead in a worker process
             (`marl_evo.world.prefetch`); needs a map pool and one config for every environment (else
-            it is off). It changes no episode, only where the scenarios are drawn.
+            it is off, and off with a curriculum). It changes no episode, only where the scenarios are drawn.
+        curriculum: decides each episode's config and sees every finished robot episode (module
+            docstring); ``config`` then gives the batch's fixed parameters (sensors, time limit) and
+            the configs until the first `reset`. Not with ``learn_pedestrians`` (the number of
+            learning agents would change with the pedestrian number).
     """
 
     def __init__(
@@ -119,6 +134,7 @@ class CrowdVecEnv(VecEnv):
         map_pool: int | None = 64,
         device: str = "cpu",
         prefetch: bool = False,
+        curriculum: Any = None,
     ) -> None:
         if observation not in OBSERVATION_KINDS:
             raise ValueError(f"observation = {observation!r}: expected one of {OBSERVATION_KINDS}")
@@ -134,6 +150,10 @@ class CrowdVecEnv(VecEnv):
                 "learn_pedestrians needs the same pedestrian_number in every config (agents never leave the "
                 f"batch); got {sorted({c.pedestrian_number for c in configs})}"
             )
+        if curriculum is not None and learn_pedestrians:
+            raise ValueError("learn_pedestrians cannot be used with a curriculum: the curriculum sets "
+                             "pedestrian_number, and learning agents never leave the batch")
+        self.curriculum = curriculum
         self.observation = observation
         self.actions = actions
         self.learn_pedestrians = bool(learn_pedestrians)
@@ -159,19 +179,27 @@ class CrowdVecEnv(VecEnv):
             "map_pool": map_pool,
             "seed": self.seed,
         }
+        if curriculum is not None:
+            self.cfg["curriculum"] = str(curriculum.name)
         self._env_index = np.repeat(np.arange(e), self.agents_per_env)
         self._agent_index = np.tile(np.arange(self.agents_per_env), e)
         self._seed_rng = np.random.default_rng(self.seed)
         self._upcoming: list[int] = []  # seeds drawn from the stream, not yet used
         self._prefetcher = (
             ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK)
-            if prefetch and map_pool and len(set(configs)) == 1 else None
+            if prefetch and map_pool and len(set(configs)) == 1 and curriculum is None else None
         )
+        self._sources: list[int | None] = [None] * e  # who proposed each slot's config (a curriculum's id)
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
         self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collision", "collisions")}
-        self.reset()
+        self._started = curriculum is None or curriculum.updates > 0
+        if self._started:
+            self.reset()
+        else:  # the curriculum proposes only after its first update: no episode until reset()
+            t = torch.zeros(self.num_envs, self.num_obs, dtype=torch.float32, device=device)
+            self._obs = TensorDict({"policy": t, "critic": t.clone()}, batch_size=[self.num_envs], device=device)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -202,6 +230,10 @@ class CrowdVecEnv(VecEnv):
         return self._obs
 
     def _reset_envs(self, envs: np.ndarray) -> None:
+        if self.curriculum is not None:
+            for env, proposal in zip(envs, self.curriculum.propose(len(envs))):
+                self.sim.set_config(int(env), proposal.config)
+                self._sources[int(env)] = proposal.source
         seeds = self._draw_seeds(len(envs))
         scenarios = None
         if self._prefetcher is not None:
@@ -234,7 +266,8 @@ class CrowdVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> TensorDict:
-        """Start new episodes everywhere (fresh seeds from the stream)."""
+        """Start new episodes everywhere (fresh seeds from the stream; configs from the curriculum, if any)."""
+        self._started = True
         self._reset_envs(np.arange(self.sim.num_envs))
         return self._observe()
 
@@ -242,6 +275,8 @@ class CrowdVecEnv(VecEnv):
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        if not self._started:
+            raise RuntimeError("CrowdVecEnv: call reset() after the curriculum's first update, before stepping")
         a = actions.detach().to("cpu", torch.float64).numpy().reshape(self.num_envs, -1)
         if a.shape[1] != self.num_actions:
             raise ValueError(f"actions have shape {tuple(actions.shape)}; expected ({self.num_envs}, {self.num_actions})")
@@ -280,6 +315,8 @@ class CrowdVecEnv(VecEnv):
                 "Episode/term_collision": self._acc["collision"][ended],
             }
             log = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in values.items()}
+            if self.curriculum is not None:
+                self.curriculum.observe(self._outcomes(ended, values))
         if self.learn_pedestrians:
             respawn = np.flatnonzero(result.terminated[e_idx, i_idx] & (i_idx != ROBOT) & ~np.isin(e_idx, ended))
             for k in respawn:
@@ -294,6 +331,22 @@ class CrowdVecEnv(VecEnv):
         time_outs = torch.from_numpy(truncated & ~terminated).to(self.device)
         return obs, rewards, dones, {"time_outs": time_outs, "log": log}
 
+    def _outcomes(self, ended: np.ndarray, values: dict[str, Any]) -> list[Any]:
+        """The finished robot episodes of slots ``ended`` as the curriculum sees them."""
+        from marl_evo.curriculum.base import EpisodeOutcome
+
+        return [
+            EpisodeOutcome(
+                config=self.sim.configs[int(env)], source=self._sources[int(env)],
+                perfscore=float(values["Episode/perfscore"][j]), goal_term=float(values["Episode/term_goal"][j]),
+                wall_term=float(values["Episode/term_wall"][j]),
+                pedestrian_term=float(values["Episode/term_pedestrian"][j]),
+                success=bool(values["Episode/success"][j]), collisions=int(self._acc["collisions"][env]),
+                length=int(values["Episode/length"][j]),
+            )
+            for j, env in enumerate(ended)
+        ]
+
     # ------------------------------------------------------------------ exact resume
     def get_state(self) -> dict[str, Any]:
         """Everything needed to continue exactly: world state, bookkeeping, seeds, the seed stream. Plain
@@ -302,7 +355,7 @@ class CrowdVecEnv(VecEnv):
         sim = self.sim
         world = {k: v.copy() for k, v in vars(sim.state).items() if isinstance(v, np.ndarray)}
         book = {k: getattr(sim, k).copy() for k in _SIM_BOOKKEEPING}
-        return {
+        state = {
             "world": world,
             "sim": book,
             "episode_seeds": self.episode_seeds.copy(),
@@ -313,14 +366,19 @@ class CrowdVecEnv(VecEnv):
             "upcoming_seeds": np.asarray(self._upcoming, np.int64),
             "cfg": dict(self.cfg),
         }
+        if self.curriculum is not None:
+            state["configs"] = [c.to_dict() for c in sim.configs]
+            state["sources"] = list(self._sources)
+        return state
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore `get_state` (of an environment built with the same arguments). A state of another
         layout (missing or unknown keys, arrays of another dtype or number of environments) is refused
         with a ValueError naming the key, before anything changes but the episodes' scenarios."""
-        if not isinstance(state, dict) or set(state) != _STATE_KEYS:
+        keys = _STATE_KEYS | (_CURRICULUM_KEYS if self.curriculum is not None else frozenset())
+        if not isinstance(state, dict) or set(state) != keys:
             got = sorted(state) if isinstance(state, dict) else type(state).__name__
-            raise ValueError(f"environment state has keys {got}; expected {sorted(_STATE_KEYS)}")
+            raise ValueError(f"environment state has keys {got}; expected {sorted(keys)}")
         if state["cfg"] != self.cfg:
             raise ValueError(f"saved environment settings {state['cfg']} differ from this environment's {self.cfg}")
         e = self.sim.num_envs
@@ -338,11 +396,19 @@ class CrowdVecEnv(VecEnv):
         except (TypeError, ValueError, KeyError) as exc:
             kind = type(self._seed_rng.bit_generator).__name__
             raise ValueError(f"environment state: seed_rng is not a {kind} state: {exc}") from exc
+        if self.curriculum is not None:
+            configs, sources = self._checked_slots(state["configs"], state["sources"])
+            for env, config in enumerate(configs):
+                self.sim.set_config(env, config)
+            self._sources = sources
         self.sim.reset(per_env["episode_seeds"].tolist())  # the same scenarios (maps, plans) as when saved
         for k, v in world.items():
             setattr(self.sim.state, k, v)
         for k, v in book.items():
             setattr(self.sim, k, v)
+        if self.curriculum is not None:
+            self._fit_agent_columns()
+        self._started = True
         self.episode_seeds = per_env["episode_seeds"]
         self._respawns = per_env["respawns"]
         self._acc = acc
@@ -351,6 +417,32 @@ class CrowdVecEnv(VecEnv):
         if self._prefetcher is not None and self._upcoming:
             self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
         self._observe()
+
+    def _checked_slots(self, configs: Any, sources: Any) -> tuple[list[EnvConfig], list[int | None]]:
+        """The saved slot configs and sources, checked (one per environment, valid configs)."""
+        e = self.sim.num_envs
+        if not isinstance(configs, list) or len(configs) != e:
+            raise ValueError(f"environment state: configs must be a list of {e} config tables")
+        if (not isinstance(sources, list) or len(sources) != e
+                or any(s is not None and (isinstance(s, bool) or not isinstance(s, int)) for s in sources)):
+            raise ValueError(f"environment state: sources must be a list of {e} integers or None")
+        try:
+            return [EnvConfig.from_dict(c) for c in configs], list(sources)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"environment state: configs: {exc}") from exc
+
+    def _fit_agent_columns(self) -> None:
+        """After a restore with a curriculum: the simulation's per-agent controller table as wide as the
+        restored world (slots' configs differ in pedestrian number, so the saved world may be wider or
+        narrower than the one the restored configs alone would build; the extra columns hold no agent)."""
+        n = self.sim.state.num_agents
+        ids = self.sim._controller_id
+        if ids.shape[1] > n:
+            if (ids[:, n:] != -2).any():
+                raise ValueError("environment state: the saved world has fewer agent columns than its episodes need")
+            self.sim._controller_id = ids[:, :n].copy()
+        else:
+            self.sim._grow_bookkeeping()
 
     @property
     def prefetcher(self) -> ScenarioPrefetcher | None:

@@ -6,9 +6,12 @@ import argparse
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from marl_evo.commands.common import check_executor_arguments
     from marl_evo.training import train
 
-    train(args.config, args.out, iterations=args.iterations, quiet=args.quiet, evaluate=not args.no_eval)
+    check_executor_arguments(args)
+    train(args.config, args.out, iterations=args.iterations, quiet=args.quiet, evaluate=not args.no_eval,
+          curriculum=args.curriculum, executor=args.executor, workers=args.workers, address=args.address)
     return 0
 
 
@@ -19,12 +22,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description="Train a policy with PPO (rsl-rl-lib) from a training TOML (see marl_evo.training): "
         "the run folder OUT/NAME (NAME = the TOML's stem) gets the resolved config, TensorBoard logs, "
         "checkpoints, policy.pt and a final evaluation.json. Running the same command again resumes "
-        "from the last checkpoint.",
+        "from the last checkpoint. With a curriculum (curriculum = \"PATH\" in the TOML, or --curriculum), "
+        "the curriculum sets each episode's design variables and the run folder also gets curriculum.jsonl "
+        "and curriculum.png.",
     )
     p.add_argument("--config", required=True, help="training TOML, e.g. policies/NAME.toml")
     p.add_argument("--out", default="runs", help="folder that holds run folders (default: runs)")
     p.add_argument("--iterations", type=int, default=None, help="total PPO iterations (default: the config's)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    p.add_argument("--curriculum", default=None,
+                   help="curriculum TOML (curricula/NAME.toml); overrides the training TOML's curriculum")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where a curriculum's scoring episodes run: this process or a local process pool "
+                   "(local, by --workers), or Ray; the results are the same")
+    p.add_argument("--workers", type=int, default=0,
+                   help="scoring worker processes (local) or CPUs of a local Ray cluster (default: 0, in this "
+                   "process)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_train)
     return p

@@ -24,6 +24,7 @@ __all__ = [
     "EVALUATION_KEYS",
     "RUNNER_KEYS",
     "TOP_LEVEL",
+    "check_curriculum",
     "check_int",
     "config_differences",
     "default_models",
@@ -38,6 +39,8 @@ TOP_LEVEL = {
     "seed": "root seed (a non-negative integer)",
     "num_envs": "simulated environments (a positive integer)",
     "iterations": "PPO iterations in total (a positive integer)",
+    "total_steps": "environment-step budget: stop after the iteration that reaches it (a positive integer)",
+    "curriculum": "a curriculum TOML path (curricula/*.toml): it sets the seven design variables",
     "observation": f"one of {list(OBSERVATION_KINDS)}",
     "actions": f"one of {list(ACTION_KINDS)}",
     "learn_pedestrians": "true or false",
@@ -176,6 +179,8 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     out: dict[str, Any] = {}
     out["seed"] = check_int(source, "seed", data.get("seed", 0), 0)
     out["num_envs"] = check_int(source, "num_envs", data.get("num_envs", 64), 1)
+    if "total_steps" in data:  # only when given: configs without it resolve as before
+        out["total_steps"] = check_int(source, "total_steps", data["total_steps"], 1)
     out["iterations"] = check_int(source, "iterations", data.get("iterations", 100), 1)
     out["observation"] = data.get("observation", "full")
     if out["observation"] not in OBSERVATION_KINDS:
@@ -194,11 +199,20 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     if "env" not in data:
         _fail(source, "missing [env]: give an EnvConfig table or env = 'path/to/scenario.toml'")
     out["env"] = _resolve_env(source, data["env"], base_dir)
+    if "curriculum" in data:
+        curriculum = data["curriculum"]
+        if not isinstance(curriculum, str) or not curriculum:
+            _fail(source, f"curriculum = {curriculum!r}: expected the path of a curriculum TOML")
+        out["curriculum"] = _path(base_dir, curriculum)
+        check_curriculum(source, "curriculum", out)
 
     runner = dict(data.get("runner", {}))
     _check_keys(source, "runner", runner, RUNNER_KEYS)
     runner = {**copy.deepcopy(RUNNER_KEYS), **runner}
     check_int(source, "runner.num_steps_per_env", runner["num_steps_per_env"], 1)
+    if "total_steps" in out and "iterations" not in data:  # the most a budget can need: no scoring steps
+        per_iteration = runner["num_steps_per_env"] * out["num_envs"]
+        out["iterations"] = -(-out["total_steps"] // per_iteration)
     check_int(source, "runner.save_interval", runner["save_interval"], 1)
     out["runner"] = {k: v for k, v in runner.items() if v is not None}
 
@@ -233,6 +247,25 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     return out
 
 
+def check_curriculum(source: str, field: str, config: Mapping[str, Any]) -> None:
+    """Fail (naming ``field``) unless ``config["curriculum"]`` is a readable curriculum file that fits
+    the run: its ranges with the run's ``[env]`` as fixed parameters, no learning pedestrians."""
+    from marl_evo.training.curriculum import curriculum_config
+
+    path = Path(config["curriculum"])
+    if not path.is_file():
+        _fail(source, f"{field} = {str(path)!r}: file not found")
+    if config["learn_pedestrians"]:
+        _fail(source, f"{field}: learn_pedestrians = true cannot be used with a curriculum (it sets "
+                      "pedestrian_number, and learning agents never leave the batch)")
+    try:
+        curriculum_config(config)
+    except ValueError as exc:
+        text = str(exc)
+        text = text[len(str(path)):].lstrip(": ") if text.startswith(str(path)) else text
+        _fail(source, f"{field} = {str(path)!r}: {text}")
+
+
 def stored_form(config: Mapping[str, Any]) -> dict[str, Any]:
     """The config exactly as ``config.toml`` holds it (written and read back as TOML)."""
     import tomllib
@@ -241,9 +274,10 @@ def stored_form(config: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_differences(stored: Mapping[str, Any], resolved: Mapping[str, Any]) -> list[str]:
-    """Dotted keys whose values differ between two resolved configs, ``iterations`` aside (a resumed run
-    may go on to a new total)."""
-    a, b = _flat(_without(stored, "iterations")), _flat(_without(resolved, "iterations"))
+    """Dotted keys whose values differ between two resolved configs, ``iterations`` and ``total_steps``
+    aside (a resumed run may go on to a new total)."""
+    a = _flat(_without(stored, "iterations", "total_steps"))
+    b = _flat(_without(resolved, "iterations", "total_steps"))
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 

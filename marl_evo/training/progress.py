@@ -1,11 +1,13 @@
 """The training progress line: one line per iteration on the terminal (bar, steps, rate, the episode
-means, time left), while rsl-rl's full iteration report goes to ``train.log``."""
+means, time left), while rsl-rl's full iteration report goes to ``train.log``. With a curriculum the
+line also shows its scoring steps (counted in the run's step total, apart from training)."""
 
 from __future__ import annotations
 
 import contextlib
 import io
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,8 +19,10 @@ __all__ = ["Progress"]
 class Progress:
     """One line per iteration on the terminal; rsl-rl's full report goes to train.log."""
 
-    def __init__(self, runner: Any, log_file: io.TextIOBase, stream: Any, total: int, quiet: bool) -> None:
+    def __init__(self, runner: Any, log_file: io.TextIOBase, stream: Any, total: int, quiet: bool,
+                 scoring: Callable[[], int] | None = None, budget: int | None = None) -> None:
         self.runner, self.log_file, self.stream, self.total, self.quiet = runner, log_file, stream, total, quiet
+        self.scoring, self.budget = scoring, budget
         self.t0 = time.perf_counter()
         self.first: int | None = None
         original = runner.logger.log
@@ -60,6 +64,10 @@ class Progress:
             f"steps {steps:,}",
             f"{fps:,.0f}/s",
         ]
+        if self.scoring is not None:
+            parts[1] += f" + scoring {self.scoring():,}"
+        if self.budget is not None:
+            parts[1] += f" of {self.budget:,}"
         if "Episode/success" in means:
             parts.append(f"success {means['Episode/success']:.2f}")
             parts.append(f"collision {means['Episode/collision']:.2f}")

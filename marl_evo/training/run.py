@@ -1,5 +1,11 @@
 """``train``: a training config -> a run folder (resolved config, logs, checkpoints, policy, evaluation);
-rerunning it resumes from the newest checkpoint."""
+rerunning it resumes from the newest checkpoint.
+
+A step budget (``total_steps``) ends the run after the first iteration at which the run's
+environment steps (training steps plus a curriculum's scoring steps) reach it, or at ``iterations``,
+whichever comes first: so a curriculum that spends steps on scoring trains fewer PPO iterations than
+plain training with the same budget, and runs compared at equal steps used equal simulation.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +23,7 @@ from marl_evo.config import EnvConfig, load_toml
 from marl_evo.threads import limit_threads
 from marl_evo.training.checkpoint import export_policy, policy_meta, resume, runner_class
 from marl_evo.training.config import (
+    check_curriculum,
     check_int,
     config_differences,
     load_training_config,
@@ -24,14 +31,19 @@ from marl_evo.training.config import (
     stored_form,
     train_cfg,
 )
+from marl_evo.training.curriculum import CurriculumTraining, training_steps
 from marl_evo.training.evaluation import final_evaluation
 from marl_evo.training.progress import Progress
 
 __all__ = ["build_env", "train"]
 
 
-def build_env(config: Mapping[str, Any]):
-    """The training environment of a resolved config."""
+class _BudgetReached(Exception):
+    """Raised after the logging of the iteration that reached the step budget (ends rsl-rl's loop)."""
+
+
+def build_env(config: Mapping[str, Any], curriculum: Any = None):
+    """The training environment of a resolved config (its slots' configs from ``curriculum``, if any)."""
     from marl_evo.vec_env import CrowdVecEnv
 
     return CrowdVecEnv(
@@ -43,6 +55,7 @@ def build_env(config: Mapping[str, Any]):
         learn_pedestrians=config["learn_pedestrians"],
         map_pool=config["map_pool"] or None,
         prefetch=config.get("prefetch", False),
+        curriculum=curriculum,
     )
 
 
@@ -55,11 +68,18 @@ def train(
     quiet: bool = False,
     evaluate: bool = True,
     stream: Any = None,
+    curriculum: str | Path | None = None,
+    executor: str = "local",
+    workers: int = 0,
+    address: str | None = None,
 ) -> Path:
     """Train (or resume) the run of ``config`` in ``out/NAME``; returns the run folder.
 
     ``config``: a training TOML path or an already resolved dict (then give ``name``). ``iterations``
     overrides the config's total. With ``evaluate``, the finished run is evaluated into evaluation.json.
+    ``curriculum`` (a curriculum TOML) overrides the config's ``curriculum``; ``executor``, ``workers``
+    and ``address`` say where its scoring episodes run (`marl_evo.executors`; ``workers = 0``: in this
+    process), with the same results everywhere.
     """
     if isinstance(config, (str, Path)):
         name = name or Path(config).stem
@@ -70,6 +90,9 @@ def train(
         resolved = resolve_training_config(config)
     if iterations is not None:
         resolved["iterations"] = check_int("command line", "--iterations", iterations, 1)
+    if curriculum is not None:
+        resolved["curriculum"] = str(Path(curriculum).expanduser().resolve())
+        check_curriculum("command line", "--curriculum", resolved)
     resolved = stored_form(resolved)  # exactly what config.toml holds
     stream = stream or sys.stdout
     run_dir = Path(out) / name
@@ -87,7 +110,9 @@ def train(
 
     limit_threads(resolved["threads"])
     torch.manual_seed(resolved["seed"])
-    env = build_env(resolved)
+    course = (CurriculumTraining(resolved, run_dir, executor=executor, workers=workers, address=address)
+              if resolved.get("curriculum") else None)
+    env = build_env(resolved, course.curriculum if course else None)
     Runner = runner_class()
     log_file = open(run_dir / "train.log", "a", encoding="utf-8")
     try:
@@ -95,23 +120,57 @@ def train(
             runner = Runner(env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
             runner.add_git_repo_to_log(str(Path(__file__).resolve()))
         runner.policy = policy_meta(resolved, env)
+        if course is not None:
+            runner.add_state("curriculum", course.curriculum)
         done = resume(runner, run_dir, stream)
+        if course is not None:
+            course.start(runner, env, done)
+            runner.iteration_callbacks.append(course.after_iteration)
+        scoring = (lambda: course.scoring_steps) if course is not None else None
+        budget = resolved.get("total_steps")
         remaining = resolved["iterations"] - done
+        if budget is not None and training_steps(resolved, done) + (scoring() if scoring else 0) >= budget:
+            remaining = 0
         if remaining > 0:
-            progress = Progress(runner, log_file, stream, resolved["iterations"], quiet)
+            progress = Progress(runner, log_file, stream, resolved["iterations"], quiet, scoring=scoring,
+                                budget=budget)
+            if budget is not None:
+                _stop_at_budget(runner, resolved, budget, scoring)
             if not quiet:
                 what = f"resuming at iteration {done}" if done else "starting"
+                limit = f", until {budget:,} environment steps" if budget is not None else ""
                 print(f"train {name}: {what}, {remaining} iteration(s) of {runner.cfg['num_steps_per_env']} steps x "
-                      f"{env.num_envs} agents -> {run_dir}", file=stream, flush=True)
+                      f"{env.num_envs} agents{limit} -> {run_dir}", file=stream, flush=True)
             progress.t0 = time.perf_counter()
             with contextlib.redirect_stdout(log_file):
-                runner.learn(remaining)
+                try:
+                    runner.learn(remaining)
+                except _BudgetReached:  # the iteration's checkpoint, as rsl-rl writes the last one
+                    runner.save(str(run_dir / f"model_{runner.current_learning_iteration}.pt"))
+            writer = getattr(runner.logger, "writer", None)
+            if writer is not None and hasattr(writer, "flush"):
+                writer.flush()
         elif not quiet:
             print(f"train {name}: already at {done} iteration(s), nothing to train", file=stream, flush=True)
     finally:
         log_file.close()
         env.close()
+    if course is not None:
+        course.plot(run_dir)
     export_policy(run_dir)
     if evaluate:
         final_evaluation(run_dir, resolved, stream, quiet)
     return run_dir
+
+
+def _stop_at_budget(runner: Any, config: Mapping[str, Any], budget: int, scoring: Any) -> None:
+    """End rsl-rl's loop after the logging of the first iteration whose environment steps (training plus
+    scoring) reach ``budget``."""
+    original = runner.logger.log
+
+    def log(it: int, *args: Any, **kwargs: Any) -> None:
+        original(it, *args, **kwargs)
+        if training_steps(config, it + 1) + (scoring() if scoring else 0) >= budget:
+            raise _BudgetReached
+
+    runner.logger.log = log
