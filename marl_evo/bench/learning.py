@@ -7,6 +7,15 @@ difference between the two is the environment side (stepping, observing, resetti
 shown as its own rate: the environment costs less than the learner when that rate is the higher one.
 The end-to-end run is timed with scenarios prefetched in a worker process (what ``marl-evo train``
 does) and without.
+
+Curriculum rows (`curriculum_rows`, in the full run): the same PPO loop as ``marl-evo train`` with each
+shipped curriculum (curricula/NAME.toml, unchanged) on the paper's training ranges (their fixed
+parameters: rooms, 28 m arena, 360-beam lidar), against plain training on the ranges' moderate config
+at the same settings (scenarios drawn in the loop, as with a curriculum). For each: end-to-end
+samples/s (training samples over the timed iterations' wall time, scoring included), the curriculum's
+own cost (propose, observe, update and the policy copy, scoring episodes excluded) as a share of that
+time, and the scoring episodes' environment steps (the first update's and the timed iterations'),
+reported apart.
 """
 
 from __future__ import annotations
@@ -14,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import io
 import time
+from pathlib import Path
 
 import torch
 
@@ -73,6 +83,112 @@ def _time_update(runner, repeats: int) -> float:
     return times[len(times) // 2]
 
 
+class _Timed:
+    """Wraps a callable (or a scorer) and adds the seconds spent in it to ``self.seconds``."""
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+        self.seconds = 0.0
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def set_policy(self, policy) -> None:
+        self.fn.set_policy(policy)
+
+
+def _curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int, iterations: int) -> dict:
+    """One timed run of the training loop (a warm-up iteration first, the curriculum's first update
+    before it); the seconds of the timed iterations, the curriculum's own and the scoring ones."""
+    import tempfile
+
+    from marl_evo.training import policy_meta, resolve_training_config, runner_class, train_cfg
+    from marl_evo.training.curriculum import CurriculumTraining
+    from marl_evo.training.run import build_env
+
+    cfg = {
+        "seed": 0, "num_envs": num_envs, "iterations": iterations + 1, "map_pool": 8, "prefetch": False,
+        "env": env, "runner": {"num_steps_per_env": steps, "save_interval": 1000},
+        "algorithm": {"num_learning_epochs": 5, "num_mini_batches": 4},
+    }
+    if curriculum is not None:
+        cfg["curriculum"] = curriculum
+    resolved = resolve_training_config(cfg)
+    with tempfile.TemporaryDirectory() as tmp:
+        course = CurriculumTraining(resolved, Path(tmp)) if curriculum is not None else None
+        timers = []
+        if course is not None:
+            cur = course.curriculum
+            for name in ("propose", "observe"):
+                timers.append(_Timed(getattr(cur, name)))
+                setattr(cur, name, timers[-1])
+            timers.append(_Timed(course._update))
+            course._update = timers[-1]
+            course.scorer = scorer = _Timed(course.scorer)
+        torch.manual_seed(0)
+        venv = build_env(resolved, course.curriculum if course else None)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                runner = runner_class()(venv, train_cfg(resolved), log_dir=None, device="cpu")
+                runner.policy = policy_meta(resolved, venv)
+                if course is not None:
+                    course.start(runner, venv, 0)
+                    runner.iteration_callbacks.append(course.after_iteration)
+                runner.learn(1)
+                first_scoring = course.scoring_steps if course else 0
+                for t in timers:
+                    t.seconds = 0.0
+                if course is not None:
+                    scorer.seconds = 0.0
+                t0 = time.perf_counter()
+                runner.learn(iterations)
+                elapsed = time.perf_counter() - t0
+        finally:
+            venv.close()
+    own = sum(t.seconds for t in timers) - (scorer.seconds if course else 0.0)
+    return {"elapsed": elapsed, "samples": iterations * num_envs * steps, "own": own,
+            "scoring_s": scorer.seconds if course else 0.0, "first_scoring": first_scoring,
+            "scoring": (course.scoring_steps if course else 0)}
+
+
+def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = None, env: dict | None = None,
+                    num_envs: int | None = None, steps: int | None = None, iterations: int | None = None) -> list[Row]:
+    """The curriculum rows (module docstring). ``curricula`` (name -> curriculum TOML; default: the
+    shipped files), ``env`` (the fixed parameters; default: the paper ranges') and the sizes may be
+    given, e.g. to test the rows at tiny sizes."""
+    from marl_evo.config import paper_ranges
+
+    root = Path(__file__).resolve().parents[2] / "curricula"
+    names = ("uniform", "fixed_hardest", "ect", "population", "learnability")
+    curricula = curricula or {n: str(root / f"{n}.toml") for n in names}
+    ranges = paper_ranges()
+    fixed = env if env is not None else ranges.base.to_dict()
+    plain_env = {**fixed, **ranges.moderate().variables()}
+    num_envs = num_envs or (16 if quick else 64)
+    steps = steps or (16 if quick else 32)
+    iterations = iterations or (2 if quick else 5)
+    size = f"{num_envs} envs x {steps} steps"
+    plain = _curriculum_run(None, plain_env, num_envs, steps, iterations)
+    plain_rate = plain["samples"] / plain["elapsed"]
+    out: list[Row] = [(f"PPO end to end, paper ranges' moderate config, no curriculum, {size}, scenarios in the loop",
+                       plain_rate, "samples/s")]
+    for name, path in curricula.items():
+        r = _curriculum_run(path, fixed, num_envs, steps, iterations)
+        rate = r["samples"] / r["elapsed"]
+        out.append((f"PPO end to end, curriculum {name}, paper ranges, {size} ({rate / plain_rate:.0%} of plain)",
+                    rate, "samples/s"))
+        out.append((f"curriculum {name}: own cost (propose, observe, update; scoring apart)",
+                    100 * r["own"] / r["elapsed"], "% of time"))
+        scoring = (f"curriculum {name}: scoring episodes (first update {r['first_scoring']:,} steps; "
+                   f"{r['scoring_s']:.1f} s in the timed iterations)")
+        out.append((scoring, float(r["scoring"]), "steps"))
+    return out
+
+
 def rows(quick: bool = False) -> list[Row]:
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 2 if quick else 5
@@ -98,6 +214,8 @@ def rows(quick: bool = False) -> list[Row]:
         label = "prefetched" if prefetch else "in the loop"
         out.append((f"environment side alone (end to end minus learner), scenarios {label}",
                     1 / env_cost if env_cost > 0 else float("inf"), "samples/s"))
+    if not quick:  # each curriculum's first update scores configs: tens of seconds, not a quick figure
+        out.extend(curriculum_rows())
     return out
 
 

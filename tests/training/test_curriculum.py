@@ -223,3 +223,22 @@ def test_train_command_with_curriculum_override(tmp_path, capsys):
     run = tmp_path / "runs" / "plain"
     assert {"curriculum.jsonl", "curriculum.png"} <= {p.name for p in run.iterdir()}
     assert read_log(run)[-1]["curriculum"] == "fixed_hardest"
+
+
+def test_bench_rows_per_curriculum(tmp_path):
+    """The learning bench's curriculum rows at tiny sizes (one curriculum without scoring, one with):
+    a rate, an own-cost share and a scoring count per curriculum beside the plain row (figures are not
+    judged here)."""
+    from marl_evo.bench.learning import curriculum_rows
+
+    env = tiny_curriculum("x")["env"]
+    names = ("uniform", "learnability")
+    files = {n: str(curriculum_file(tmp_path, n)) for n in names}
+    rows = curriculum_rows(curricula=files, env=env, num_envs=2, steps=8, iterations=1)
+    assert len(rows) == 1 + 3 * len(names)
+    assert rows[0][2] == "samples/s" and rows[0][1] > 0
+    for name in names:
+        mine = [r for r in rows if f"curriculum {name}" in r[0]]
+        assert [u for _, _, u in mine] == ["samples/s", "% of time", "steps"]
+        assert mine[0][1] > 0 and 0 <= mine[1][1] < 100
+        assert (mine[2][1] > 0) == (name == "learnability")  # SFL scores its candidates at the first update
