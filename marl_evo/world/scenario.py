@@ -149,8 +149,8 @@ def build_scenario(
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's.
 
     Agents start ``config.start_clearance`` apart and goal-driven agents' goals keep the same gap
-    (`marl_evo.world.placement`). When some agents stand still, the pedestrians are drawn again from
-    the same stream until the robot can reach its goal around them (`marl_evo.world.reachability`)."""
+    (`marl_evo.world.placement`). When some agents stand still, those that would close the robot's way
+    to its goal are moved (`marl_evo.world.reachability`), so that every episode can be solved."""
     gens = episode_generators(seed)
     world_map, map_index = _map_from(config, gens, map_pool, map_index)
     robot_rng, rng = gens["robot"], gens["pedestrians"]
@@ -287,6 +287,9 @@ def _draw_pedestrians(world_map: Map, config: EnvConfig, robot: AgentSpec, pedes
     speeds = mean * rng.uniform(1 - spread, 1 + spread, len(circle))
     for i, plan in zip(circle, walkers.circle(starts[circle], radii[circle], speeds, rng)):
         plans[i] = plan
+    cramped = [(i, speed) for i, speed in zip(circle, speeds) if plans[i].circle_radius == 0.0]
+    if cramped:  # a circle walker with no room for a circle walks one elsewhere
+        _move_circle_walkers(world_map, config, walkers, robot, starts, radii, plans, cramped, rng.spawn(1)[0])
     walk = np.flatnonzero(kinds == "random_walk")
     for i, plan in zip(walk, walkers.random_walk(starts[walk], radii[walk], config, rng)):
         plans[i] = plan
@@ -307,6 +310,28 @@ def _draw_pedestrians(world_map: Map, config: EnvConfig, robot: AgentSpec, pedes
             )
         )
     return agents
+
+
+def _move_circle_walkers(world_map: Map, config: EnvConfig, walkers: WalkerPaths, robot: AgentSpec,
+                         starts: np.ndarray, radii: np.ndarray, plans: list[AgentPlan],
+                         cramped: list[tuple[int, float]], rng: np.random.Generator, batch: int = 4) -> None:
+    """New starts (in place) where a circle fits, for circle walkers whose start had no room for one, each
+    ``start_clearance`` from every other agent. ``rng`` is a generator of its own (spawned, so the other
+    walkers' draws are what they would have been); a walker that finds no such place keeps its start."""
+    for i, speed in cramped:
+        others = np.concatenate([[robot.position, robot.goal], np.delete(starts, i, axis=0)])
+        others_r = np.concatenate([[robot.radius, robot.radius], np.delete(radii, i)])
+        for _ in range(16):
+            points = world_map.sample_free(rng, batch, float(radii[i]) + PATH_MARGIN)
+            gap = (np.linalg.norm(points[:, None] - others[None], axis=-1) - others_r[None] - radii[i]).min(axis=1)
+            points = points[gap >= config.start_clearance]
+            if len(points) == 0:
+                continue
+            tried = walkers.circle(points, np.full(len(points), radii[i]), np.full(len(points), speed), rng)
+            fits = [k for k, plan in enumerate(tried) if plan.circle_radius > 0.0]
+            if fits:
+                starts[i], plans[i] = points[fits[0]], tried[fits[0]]
+                break
 
 
 def _toward(a: np.ndarray, b: np.ndarray) -> float:
