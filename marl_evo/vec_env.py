@@ -51,8 +51,9 @@ from marl_evo.config import EnvConfig
 from marl_evo.policies.rsl_models import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
-from marl_evo.world.placement import new_goal
+from marl_evo.world.placement import PlacementError, new_goal
 from marl_evo.world.prefetch import ScenarioPrefetcher
+from marl_evo.world.scenario import build_scenario
 from marl_evo.world.state import ROBOT
 
 __all__ = ["LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
@@ -61,6 +62,8 @@ TRAINING_SEED_BASE = 2**31
 """Training episode seeds lie in [2**31, 2**62): evaluation seeds below 2**31 are never trained on."""
 SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
+PLACEMENT_TRIES = 20
+"""Seeds tried for a curriculum's config whose agents cannot be placed apart before the error is raised."""
 
 LOG_KEYS = (
     "Episode/success",
@@ -190,6 +193,7 @@ class CrowdVecEnv(VecEnv):
             if prefetch and map_pool and len(set(configs)) == 1 and curriculum is None else None
         )
         self._sources: list[int | None] = [None] * e  # who proposed each slot's config (a curriculum's id)
+        self.placement_redraws = 0  # curriculum episodes drawn again because their agents could not be placed
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
@@ -231,13 +235,12 @@ class CrowdVecEnv(VecEnv):
 
     def _reset_envs(self, envs: np.ndarray) -> None:
         if self.curriculum is not None:
-            for env, proposal in zip(envs, self.curriculum.propose(len(envs))):
-                self.sim.set_config(int(env), proposal.config)
-                self._sources[int(env)] = proposal.source
-        seeds = self._draw_seeds(len(envs))
-        scenarios = None
-        if self._prefetcher is not None:
-            scenarios = [self._prefetcher.take(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
+            seeds, scenarios = self._curriculum_scenarios(envs)
+        else:
+            seeds = self._draw_seeds(len(envs))
+            scenarios = None
+            if self._prefetcher is not None:
+                scenarios = [self._prefetcher.take(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
         self.sim.reset(seeds, envs, scenarios=scenarios)
         self.episode_seeds[envs] = seeds
         self._respawns[envs] = 0
@@ -245,6 +248,29 @@ class CrowdVecEnv(VecEnv):
             acc[envs] = 0.0
         rows = np.isin(self._env_index, envs)
         self.episode_length_buf[torch.from_numpy(rows).to(self.device)] = 0
+
+    def _curriculum_scenarios(self, envs: np.ndarray) -> tuple[list[int], list[Any]]:
+        """The next episodes of slots ``envs`` from the curriculum's proposals (in slot order). An episode
+        whose agents cannot be placed apart (a crowded small room: `PlacementError`, for some seeds of
+        such a config) is drawn again for the same config with the stream's next seed, up to
+        `PLACEMENT_TRIES` times; ``placement_redraws`` counts them."""
+        proposals = self.curriculum.propose(len(envs))
+        seeds = self._draw_seeds(len(envs))
+        scenarios = []
+        for j, (env, proposal) in enumerate(zip(envs, proposals)):
+            self.sim.set_config(int(env), proposal.config)
+            self._sources[int(env)] = proposal.source
+            for attempt in range(PLACEMENT_TRIES):
+                try:
+                    scenarios.append(build_scenario(proposal.config, seeds[j], map_pool=self.sim.map_pool,
+                                                    pedestrian_controller=self.sim.pedestrian_controller))
+                    break
+                except PlacementError:
+                    if attempt == PLACEMENT_TRIES - 1:
+                        raise
+                    seeds[j] = self._draw_seeds(1)[0]
+                    self.placement_redraws += 1
+        return seeds, scenarios
 
     def _respawn(self, env: int, agent: int) -> None:
         """A new goal for a learning pedestrian that finished while its robot goes on: 8-10 m away like its

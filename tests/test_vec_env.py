@@ -278,3 +278,40 @@ def test_curriculum_environment_waits_for_the_first_update():
     assert all(c.variables() == cur.current_values() for c in env.sim.configs)
     with pytest.raises(ValueError, match="learn_pedestrians cannot be used with a curriculum"):
         CrowdVecEnv(base, 2, curriculum=cur, learn_pedestrians=True)
+
+
+class _Crowded:
+    """A stand-in curriculum that proposes one crowded small room, some of whose seeds cannot be placed."""
+
+    name = "crowded"
+    updates = 1
+
+    def __init__(self, config):
+        self.config, self.seen = config, []
+
+    def propose(self, n):
+        from marl_evo.curriculum import Proposal
+
+        return [Proposal(self.config, 7) for _ in range(n)]
+
+    def observe(self, outcomes):
+        self.seen.extend(outcomes)
+
+
+def test_curriculum_episode_that_cannot_be_placed_is_drawn_again():
+    from marl_evo.config import paper_ranges
+
+    crowded = paper_ranges().base.replace(
+        room_number=1, room_size=0.5004229768435964, corridor_width=0.7224306626010872, convexity=4.0,
+        pedestrian_number=17, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, max_neighbours=3,
+        time_limit=3.0)
+    env = CrowdVecEnv(crowded, 8, seed=0, map_pool=8, curriculum=_Crowded(crowded))
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        env.step(torch.rand(8, 2, generator=gen) * 2 - 1)
+    assert env.placement_redraws > 0 and env.curriculum.seen and {o.source for o in env.curriculum.seen} == {7}
+    state = env.get_state()
+    again = CrowdVecEnv(crowded, 8, seed=0, map_pool=8, curriculum=_Crowded(crowded))
+    again.set_state(state)
+    a = torch.rand(8, 2, generator=gen) * 2 - 1
+    assert torch.equal(env.step(a)[0]["policy"], again.step(a)[0]["policy"])

@@ -12,6 +12,10 @@ The policy is a spec (loaded in each worker), a `RobotPolicy` from `marl_evo.pol
 trained actor travels as its description and weights, so the training loop can hand over the
 current weights every time), or a callable ``obs [M, D] -> actions [M, 2]`` (it must pickle to run
 off this process). ``steps`` counts the environment steps the scorer has used.
+
+A seed whose agents cannot be placed apart in a config (`PlacementError`: some seeds of a crowded
+small room) is replaced by the next seeds after the block that can (`placeable_seeds`), so scoring a
+config never fails for one unlucky draw; the outcomes are still in seed order, whichever runs them.
 """
 
 from __future__ import annotations
@@ -27,7 +31,10 @@ from marl_evo.config import EnvConfig
 from marl_evo.curriculum.base import EpisodeOutcome
 from marl_evo.policies.registry import RobotPolicy, TorchPolicy
 
-__all__ = ["CallablePolicy", "PolicyScorer", "score_chunk"]
+__all__ = ["CallablePolicy", "PolicyScorer", "placeable_seeds", "score_chunk"]
+
+PLACEMENT_TRIES = 20
+"""Replacement seeds tried per unplaceable seed before the error is raised."""
 
 
 class CallablePolicy(RobotPolicy):
@@ -88,13 +95,42 @@ def score_chunk(task: dict[str, Any]) -> list[dict[str, Any]]:
     """One config's scoring episodes (in any process), as plain records in seed order."""
     from marl_evo.evaluation.rollout import run_seeds
     from marl_evo.threads import limit_threads
+    from marl_evo.world.placement import PlacementError
 
     limit_threads(1)
     config = EnvConfig.from_dict(task["config"])
     policy = task["local"] if task.get("local") is not None else _materialise(task["policy"], config)
-    records = run_seeds(config, policy, task["seeds"], num_envs=task["num_envs"], map_pool=task["map_pool"],
-                        end_on_collision=task["end_on_collision"])
+    seeds = list(task["seeds"])
+    for attempt in range(2):
+        try:
+            records = run_seeds(config, policy, seeds, num_envs=task["num_envs"], map_pool=task["map_pool"],
+                                end_on_collision=task["end_on_collision"])
+            break
+        except PlacementError:
+            if attempt:
+                raise
+            seeds = placeable_seeds(config, seeds, task["map_pool"])
     return [r.to_dict() for r in records]
+
+
+def placeable_seeds(config: EnvConfig, seeds: Sequence[int], map_pool: int | None = None) -> list[int]:
+    """``seeds`` with every seed whose agents cannot be placed apart in ``config`` replaced by the next
+    seed after the block that can (in order, `PLACEMENT_TRIES` tries each)."""
+    from marl_evo.world.placement import PlacementError
+    from marl_evo.world.scenario import build_scenario
+
+    out, spare = [], max(seeds) + 1
+    for seed in seeds:
+        for attempt in range(PLACEMENT_TRIES):
+            try:
+                build_scenario(config, int(seed), map_pool=map_pool)
+                break
+            except PlacementError:
+                if attempt == PLACEMENT_TRIES - 1:
+                    raise
+                seed, spare = spare, spare + 1
+        out.append(int(seed))
+    return out
 
 
 def _threads() -> tuple[int, int]:

@@ -5,6 +5,8 @@ A training TOML mirrors rsl-rl's runner config, plus the environment and the run
     seed = 1                      # root of every random stream (models, PPO, episode seeds)
     num_envs = 64                 # simulated environments (learning agents = num_envs, or x (1 + P))
     iterations = 300              # PPO iterations in total (a resumed run goes on to this number)
+    total_steps = 1000000         # optional: stop at this many environment steps, scoring steps included
+    curriculum = "../curricula/ect.toml"  # optional: the curriculum that sets the design variables
     observation = "full"          # "full" (lidar, goal, self, neighbours) or "ga3c" (the 138-vector)
     actions = "continuous"        # "continuous" (speed, turn) or "discrete" (the 11 GA3C-CADRL actions)
     learn_pedestrians = false     # true: pedestrians share the policy and walk to goals of their own
@@ -35,9 +37,16 @@ every checkpoint is read with ``torch.load(..., weights_only=True)``, so resumin
 elsewhere runs no code from it; a checkpoint that holds anything else is refused
 (`marl_evo.training.checkpoint`).
 
+With a curriculum, ``[env]`` gives the fixed parameters and the curriculum the seven design variables
+of every episode; the run folder also gets ``curriculum.jsonl`` (one record per update) and
+``curriculum.png``, and the curriculum's state is in every checkpoint (`marl_evo.training.curriculum`).
+``total_steps`` counts training steps (iterations x ``num_steps_per_env`` x ``num_envs``) plus the
+curriculum's scoring steps, so a curriculum that scores configs trains fewer PPO iterations on the
+same budget; without ``iterations`` the cap is the budget's iterations without scoring.
+
 The package's modules: ``config`` (resolution and validation), ``state`` (checkpoint-safe plain data),
 ``checkpoint`` (the runner, checkpoints, resume, ``export_policy``), ``progress`` (the terminal line),
-``evaluation`` (the final evaluation) and ``run`` (``train``).
+``evaluation`` (the final evaluation), ``curriculum`` (a curriculum in the loop) and ``run`` (``train``).
 """
 
 from marl_evo.training.checkpoint import (
