@@ -11,7 +11,9 @@ does) and without.
 Curriculum rows (`curriculum_rows`, in the full run): the same PPO loop as ``marl-evo train`` with each
 shipped curriculum (curricula/NAME.toml, unchanged) on the paper's training ranges (their fixed
 parameters: rooms, 28 m arena, 360-beam lidar), against plain training on the ranges' moderate config
-at the same settings (scenarios drawn in the loop, as with a curriculum). For each: end-to-end
+at the same settings (scenarios drawn in the loop, as with a curriculum), and, for a curriculum that ran
+one config throughout (fixed_hardest; ECT before its first step), against plain training on that
+config, the like-for-like comparison. For each: end-to-end
 samples/s (training samples over the timed iterations' wall time, scoring included), the curriculum's
 own cost (propose, observe, update and the policy copy, scoring episodes excluded) as a share of that
 time, and the scoring episodes' environment steps (the first update's and the timed iterations'),
@@ -86,16 +88,21 @@ def _time_update(runner, repeats: int) -> float:
 class _Timed:
     """Wraps a callable (or a scorer) and adds the seconds spent in it to ``self.seconds``."""
 
-    def __init__(self, fn) -> None:
+    def __init__(self, fn, keep: bool = False) -> None:
         self.fn = fn
         self.seconds = 0.0
+        self.keep = keep
+        self.results: list = []  # what the calls returned, flattened (with ``keep``)
 
     def __call__(self, *args, **kwargs):
         t0 = time.perf_counter()
         try:
-            return self.fn(*args, **kwargs)
+            out = self.fn(*args, **kwargs)
         finally:
             self.seconds += time.perf_counter() - t0
+        if self.keep:
+            self.results.extend(out)
+        return out
 
     def set_policy(self, policy) -> None:
         self.fn.set_policy(policy)
@@ -124,7 +131,7 @@ def _curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int
         if course is not None:
             cur = course.curriculum
             for name in ("propose", "observe"):
-                timers.append(_Timed(getattr(cur, name)))
+                timers.append(_Timed(getattr(cur, name), keep=name == "propose"))
                 setattr(cur, name, timers[-1])
             timers.append(_Timed(course._update))
             course._update = timers[-1]
@@ -150,9 +157,10 @@ def _curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int
         finally:
             venv.close()
     own = sum(t.seconds for t in timers) - (scorer.seconds if course else 0.0)
+    proposed = {p.config for t in timers[:1] for p in t.results} if course else set()
     return {"elapsed": elapsed, "samples": iterations * num_envs * steps, "own": own,
             "scoring_s": scorer.seconds if course else 0.0, "first_scoring": first_scoring,
-            "scoring": (course.scoring_steps if course else 0)}
+            "scoring": (course.scoring_steps if course else 0), "configs": proposed}
 
 
 def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = None, env: dict | None = None,
@@ -179,8 +187,14 @@ def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = N
     for name, path in curricula.items():
         r = _curriculum_run(path, fixed, num_envs, steps, iterations)
         rate = r["samples"] / r["elapsed"]
-        out.append((f"PPO end to end, curriculum {name}, paper ranges, {size} ({rate / plain_rate:.0%} of plain)",
-                    rate, "samples/s"))
+        versus = f"{rate / plain_rate:.0%} of plain on the moderate config"
+        if len(r["configs"]) == 1:  # one config throughout (fixed_hardest; ECT's first stage): plain on it too
+            config = next(iter(r["configs"]))
+            same = _curriculum_run(None, {**fixed, **config.variables()}, num_envs, steps, iterations)
+            same_rate = same["samples"] / same["elapsed"]
+            out.append((f"PPO end to end, no curriculum, {name}'s one config, {size}", same_rate, "samples/s"))
+            versus = f"{rate / same_rate:.0%} of plain on the same config"
+        out.append((f"PPO end to end, curriculum {name}, paper ranges, {size} ({versus})", rate, "samples/s"))
         out.append((f"curriculum {name}: own cost (propose, observe, update; scoring apart)",
                     100 * r["own"] / r["elapsed"], "% of time"))
         scoring = (f"curriculum {name}: scoring episodes (first update {r['first_scoring']:,} steps; "

@@ -226,19 +226,21 @@ def test_train_command_with_curriculum_override(tmp_path, capsys):
 
 
 def test_bench_rows_per_curriculum(tmp_path):
-    """The learning bench's curriculum rows at tiny sizes (one curriculum without scoring, one with):
-    a rate, an own-cost share and a scoring count per curriculum beside the plain row (figures are not
-    judged here)."""
+    """The learning bench's curriculum rows at tiny sizes (one curriculum of one config, compared with
+    plain training on that config too, and one that scores): a rate, an own-cost share and a scoring
+    count per curriculum beside the plain rows (figures are not judged here)."""
     from marl_evo.bench.learning import curriculum_rows
 
     env = tiny_curriculum("x")["env"]
-    names = ("uniform", "learnability")
+    names = ("fixed_hardest", "learnability")
     files = {n: str(curriculum_file(tmp_path, n)) for n in names}
     rows = curriculum_rows(curricula=files, env=env, num_envs=2, steps=8, iterations=1)
-    assert len(rows) == 1 + 3 * len(names)
+    assert len(rows) == 2 + 3 * len(names)
     assert rows[0][2] == "samples/s" and rows[0][1] > 0
+    assert any("no curriculum, fixed_hardest's one config" in r[0] for r in rows)
     for name in names:
         mine = [r for r in rows if f"curriculum {name}" in r[0]]
         assert [u for _, _, u in mine] == ["samples/s", "% of time", "steps"]
         assert mine[0][1] > 0 and 0 <= mine[1][1] < 100
         assert (mine[2][1] > 0) == (name == "learnability")  # SFL scores its candidates at the first update
+    assert "of plain on the same config" in next(r[0] for r in rows if "curriculum fixed_hardest, paper" in r[0])
