@@ -194,9 +194,9 @@ class EnvConfig:
     """Seconds between a random walker's new waypoint and speed."""
     random_walk_range: float = 3.0
     """Largest distance [m] to a random walker's next waypoint."""
-    start_clearance: float = 0.3
-    """Gap [m] kept between any two agents' start discs, and between any two goal-driven agents' goal
-    discs (the robot's and those of pedestrians with goals of their own)."""
+    start_clearance: float = 0.2
+    """Smallest gap [m] between any two agents' start discs, and between any two goal-driven agents'
+    goal discs (the robot's and those of pedestrians with goals of their own); 0.3 m where space allows."""
     initial_heading: str = "random"
     """Where agents with goals point at the start: "random" or "goal" (as gym-collision-avoidance does)."""
     end_on_collision: bool = True

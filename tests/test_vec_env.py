@@ -303,7 +303,7 @@ def test_curriculum_episode_that_cannot_be_placed_is_drawn_again():
 
     crowded = paper_ranges().base.replace(
         room_number=1, room_size=0.5004229768435964, corridor_width=0.7224306626010872, convexity=4.0,
-        pedestrian_number=17, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, max_neighbours=3,
+        pedestrian_number=24, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, max_neighbours=3,
         time_limit=3.0)
     env = CrowdVecEnv(crowded, 8, seed=0, map_pool=8, curriculum=_Crowded(crowded))
     gen = torch.Generator().manual_seed(0)

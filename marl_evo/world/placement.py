@@ -23,6 +23,9 @@ GOAL_WALL_MARGIN = 0.1
 """Extra clearance [m] kept between a goal-driven agent's start or goal and the walls."""
 PLACEMENT_ROUNDS = 8
 """Fresh candidate batches drawn before a placement gives up."""
+PREFERRED_GAP = 0.3
+"""Gap [m] kept between start (and goal) discs where space allows; never less than
+``EnvConfig.start_clearance``, to which crowded rooms are packed."""
 
 
 class PlacementError(ValueError):
@@ -64,15 +67,15 @@ def pedestrian_starts(
     radii: np.ndarray,
     taken: list[tuple[np.ndarray, float]],
     rng: np.random.Generator,
-    gap: float = 0.3,
+    gap: float = 0.2,
     config: EnvConfig | None = None,
 ) -> np.ndarray:
     """Start points of scripted walkers, with each walker's clearance from the walls, whose discs keep
     ``gap`` from each other and from the ``taken`` discs (position, radius).
 
-    Candidates are picked greedily; where they cannot hold every walker apart (a crowded room), the
-    picks are moved apart by `separate_discs`; where even that fails a `PlacementError` names
-    ``config``."""
+    Candidates are picked greedily, `PREFERRED_GAP` apart (or ``gap`` if larger); where they cannot
+    hold every walker so (a crowded room), the picks are moved apart to ``gap`` by `separate_discs`;
+    where even that fails a `PlacementError` names ``config``."""
     n = len(radii)
     if n == 0:
         return np.zeros((0, 2))
@@ -81,7 +84,7 @@ def pedestrian_starts(
     taken_pos = np.array([p for p, _ in taken], dtype=np.float64).reshape(-1, 2)
     taken_r = np.array([r for _, r in taken], dtype=np.float64)
     candidates = world_map.sample_free(rng, 4 * n + 8, clearance)
-    picks, ok = _pick_apart(candidates, taken_pos, taken_r, radii, float(gap))
+    picks, ok = _pick_apart(candidates, taken_pos, taken_r, radii, max(float(gap), PREFERRED_GAP))
     if ok:
         return candidates[picks]
     moved = separate_discs(world_map, candidates[picks], radii, radii + PATH_MARGIN, taken_pos, taken_r, float(gap))
@@ -154,11 +157,43 @@ def separate_discs(
     25 m^2 needs more. Overlapping discs push each other apart (half the overlap each, a step of at most
     0.1 m), a centre that comes too close to a wall is pushed back along the distance gradient, and a
     centre pushed out of the free space is brought back; a disc still caught (in a corner pocket) every
-    `JUMP_EVERY` iterations jumps to the free grid cell farthest from the others. Deterministic."""
-    p = np.asarray(points, dtype=np.float64).copy()
+    `JUMP_EVERY` iterations jumps to the free grid cell farthest from the others. Where that jams, it
+    starts again from discs laid one by one on the cells farthest from the others. Deterministic."""
     r = np.asarray(radii, dtype=np.float64)
     fixed = np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
     fixed_radii = np.asarray(fixed_radii, dtype=np.float64)
+    wall_clearance = np.asarray(wall_clearance, dtype=np.float64)
+    out = _relax(world_map, np.asarray(points, dtype=np.float64), r, wall_clearance, fixed, fixed_radii, gap,
+                 iterations)
+    if out is None and len(world_map.walls):  # jammed: start again from a spread-out placement
+        start = _spread_out(world_map, r, wall_clearance, fixed, fixed_radii)
+        if start is not None:
+            out = _relax(world_map, start, r, wall_clearance, fixed, fixed_radii, gap, 2 * iterations)
+    return out
+
+
+def _spread_out(world_map: Map, r: np.ndarray, wall_clearance: np.ndarray, fixed: np.ndarray,
+                fixed_radii: np.ndarray) -> np.ndarray | None:
+    """Discs placed one by one, largest first, each on the free cell farthest from those placed (a
+    denser start than random picks; deterministic)."""
+    cells = np.argwhere(world_map.clearance_mask(float(wall_clearance.max())))
+    if len(cells) == 0:
+        return None
+    spots = world_map.cell_centres(cells)
+    placed, placed_r = list(fixed), list(fixed_radii)
+    out = np.zeros((len(r), 2))
+    for i in np.argsort(-r, kind="stable"):
+        k = int(np.argmax(_gaps(spots, np.array(placed).reshape(-1, 2), np.array(placed_r), r[i])))
+        out[i] = spots[k]
+        placed.append(spots[k])
+        placed_r.append(r[i])
+    return out
+
+
+def _relax(world_map: Map, p: np.ndarray, r: np.ndarray, wall_clearance: np.ndarray, fixed: np.ndarray,
+           fixed_radii: np.ndarray, gap: float, iterations: int) -> np.ndarray | None:
+    """The relaxation of `separate_discs` from the start ``p``."""
+    p = p.copy()
     n = len(p)
     slack = 2e-3  # aim this far beyond the gap and the clearance; done once half of it is reached
     target = gap + slack
@@ -255,6 +290,7 @@ def goal_driven_starts_goals(
     if n == 0:
         return starts, goals
     gap = config.start_clearance
+    preferred = max(gap, PREFERRED_GAP)
     lo, hi = config.goal_distance_min, config.goal_distance_max
     s_pos = [p for p, _ in starts_taken]
     s_r = [r for _, r in starts_taken]
@@ -269,13 +305,13 @@ def goal_driven_starts_goals(
             pts = world_map.sample_free(rng, batch, float(r) + GOAL_WALL_MARGIN)
             start_gap, goal_gap = _gaps(pts, sp, sr, r), _gaps(pts, gp, gr, r)
             d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
-            apart = (start_gap[:, None] >= gap) & (goal_gap[None] >= gap) & (d > 0)
+            apart = (start_gap[:, None] >= preferred) & (goal_gap[None] >= preferred) & (d > 0)
             within = np.argwhere(apart & (d >= lo) & (d <= hi))
             if len(within):
                 best, best_key = (pts[within[0, 0]], pts[within[0, 1]]), (np.inf, np.inf)
                 break
             # otherwise the pair that keeps the most of the gap, then the farthest within the goal range
-            worst = np.minimum(np.minimum(start_gap[:, None], goal_gap[None]), gap)
+            worst = np.minimum(np.minimum(start_gap[:, None], goal_gap[None]), preferred)
             score = np.where(d > 0, worst, -np.inf)
             span = np.where((d <= hi) & (d > 0), d, -1.0)
             k = int(np.lexsort((span.ravel(), score.ravel()))[-1])

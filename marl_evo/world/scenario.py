@@ -23,6 +23,7 @@ from marl_evo.rng import episode_generators, episode_key
 from marl_evo.world.geometry import sweep_discs
 from marl_evo.world.placement import (
     PATH_MARGIN,
+    PREFERRED_GAP,
     PlacementError,
     describe_config,
     separate_discs,
@@ -33,8 +34,6 @@ from marl_evo.world.placement import (
 from marl_evo.world.reachability import DISC_MARGIN, robot_can_reach, robot_path
 from marl_evo.world.state import MAX_WAYPOINTS
 
-START_GAP = 0.3
-"""The default gap [m] between scripted walkers' start discs (`EnvConfig.start_clearance`)."""
 
 
 @dataclass(frozen=True)
@@ -166,10 +165,20 @@ def build_scenario(
         max_turn=config.robot_max_turn,
         goal=goal,
     )
-    pedestrians = _draw_pedestrians(world_map, config, robot, pedestrian_controller, rng)
+    for attempt in range(CROWD_DRAWS):
+        try:
+            pedestrians = _draw_pedestrians(world_map, config, robot, pedestrian_controller, rng)
+            break
+        except PlacementError:  # a crowded room: the next draw of the same stream starts elsewhere
+            if attempt == CROWD_DRAWS - 1:
+                raise
     if any(a.stands for a in pedestrians):
         pedestrians = _clear_the_way(world_map, config, robot, pedestrians, rng)
     return Scenario(config, seed, world_map, (robot, *pedestrians), episode_key(seed), map_index)
+
+
+CROWD_DRAWS = 3
+"""Draws of the pedestrians tried before a crowd that cannot be placed apart is given up."""
 
 
 def _clear_the_way(world_map: Map, config: EnvConfig, robot: AgentSpec, pedestrians: list[AgentSpec],
@@ -229,7 +238,8 @@ def _open_spot(world_map: Map, config: EnvConfig, radius: float, others: list[tu
                path: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, bool]:
     """A start for a standing agent on a 0.2 m lattice of the map's grid, far enough from the robot's
     ``path`` that it cannot close it and its radius + margin from the walls: drawn from ``rng`` among the
-    spots ``start_clearance`` from ``others`` (then True), else the spot with the largest gap (False)."""
+    spots `PREFERRED_GAP` (else ``start_clearance``) from ``others`` (then True), else the spot with the
+    largest gap (False)."""
     pos = np.array([p for p, _ in others]).reshape(-1, 2)
     rad = np.array([r for _, r in others])
     from scipy.spatial import cKDTree
@@ -245,7 +255,9 @@ def _open_spot(world_map: Map, config: EnvConfig, radius: float, others: list[tu
             "use fewer pedestrians or wider corridors"
         )
     gap = (np.linalg.norm(spots[:, None] - pos[None], axis=-1) - rad[None] - radius).min(axis=1)
-    apart = np.flatnonzero(gap >= config.start_clearance)
+    apart = np.flatnonzero(gap >= max(config.start_clearance, PREFERRED_GAP))
+    if len(apart) == 0:
+        apart = np.flatnonzero(gap >= config.start_clearance)
     if len(apart):
         return spots[apart[int(rng.integers(len(apart)))]], True
     return spots[int(np.argmax(gap))], False
@@ -316,7 +328,7 @@ def _move_circle_walkers(world_map: Map, config: EnvConfig, walkers: WalkerPaths
                          starts: np.ndarray, radii: np.ndarray, plans: list[AgentPlan],
                          cramped: list[tuple[int, float]], rng: np.random.Generator, batch: int = 4) -> None:
     """New starts (in place) where a circle fits, for circle walkers whose start had no room for one, each
-    ``start_clearance`` from every other agent. ``rng`` is a generator of its own (spawned, so the other
+    `PREFERRED_GAP` (or ``start_clearance``) from every other agent. ``rng`` is a generator of its own (spawned, so the other
     walkers' draws are what they would have been); a walker that finds no such place keeps its start."""
     for i, speed in cramped:
         others = np.concatenate([[robot.position, robot.goal], np.delete(starts, i, axis=0)])
@@ -324,7 +336,7 @@ def _move_circle_walkers(world_map: Map, config: EnvConfig, walkers: WalkerPaths
         for _ in range(16):
             points = world_map.sample_free(rng, batch, float(radii[i]) + PATH_MARGIN)
             gap = (np.linalg.norm(points[:, None] - others[None], axis=-1) - others_r[None] - radii[i]).min(axis=1)
-            points = points[gap >= config.start_clearance]
+            points = points[gap >= max(config.start_clearance, PREFERRED_GAP)]
             if len(points) == 0:
                 continue
             tried = walkers.circle(points, np.full(len(points), radii[i]), np.full(len(points), speed), rng)
@@ -344,7 +356,7 @@ SCRIPTED_WALKERS = frozenset({"static", "linear", "circle", "random_walk"})
 
 def _pedestrian_starts(
     world_map: Map, radii: np.ndarray, taken: list[tuple[np.ndarray, float]], rng: np.random.Generator,
-    gap: float = START_GAP, config: EnvConfig | None = None,
+    gap: float = PREFERRED_GAP, config: EnvConfig | None = None,
 ) -> np.ndarray:
     """Start points of scripted walkers (see `marl_evo.world.placement.pedestrian_starts`)."""
     return pedestrian_starts(world_map, radii, taken, rng, gap, config)

@@ -14,7 +14,7 @@ from shapely.ops import unary_union
 from marl_evo import EnvConfig, paper_ranges
 from marl_evo.vec_env import CrowdVecEnv
 from marl_evo.world.placement import GOAL_WALL_MARGIN, PATH_MARGIN, PlacementError
-from marl_evo.world.scenario import SCRIPTED_WALKERS, build_scenario
+from marl_evo.world.scenario import SCRIPTED_WALKERS, build_scenario, map_for
 
 MODES = [None, "static", "external", "straight"]
 """The config's scripted mix, standing pedestrians, and two kinds of goal-driven pedestrians."""
@@ -54,8 +54,9 @@ def check_scenario(scenario) -> None:
     assert (gwall >= radii[driven] + GOAL_WALL_MARGIN - 1e-6).all()
 
 
-CROWDED_FLOOR = 2.5
-"""Free floor [m^2] per standing pedestrian below which a standing crowd may leave no way for the robot."""
+CROWDED_FLOOR = {"static": 2.5, None: 1.5, "external": 1.5, "straight": 1.5}
+"""Free floor [m^2] per pedestrian below which a crowd may not fit apart (a standing crowd: apart and
+off the robot's way)."""
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -68,9 +69,9 @@ def test_starts_and_goals_keep_the_clearance_in_every_mode(mode):
             try:
                 scenario = build_scenario(config, 1000 * k + seed, pedestrian_controller=mode, map_pool=2)
             except PlacementError as exc:
-                assert mode == "static" and "room_number = 1" in str(exc)
-                world_map = build_scenario(config, 1000 * k + seed, map_pool=2).map
-                assert world_map.area / config.pedestrian_number < CROWDED_FLOOR
+                assert "room_number = 1" in str(exc)
+                world_map = map_for(config, 1000 * k + seed, map_pool=2)
+                assert world_map.area / config.pedestrian_number < CROWDED_FLOOR[mode]
                 refused += 1
                 continue
             check_scenario(scenario)
@@ -100,17 +101,35 @@ def test_too_many_agents_for_the_space_is_an_error_that_names_the_config(mode):
         build_scenario(crowded, 0, pedestrian_controller=mode)
 
 
+@pytest.mark.parametrize("mode", [None, "external"])
+def test_one_small_room_holds_a_crowd_of_18(mode):
+    """The densest corner of the training ranges: one room of 4.4-5.9 m with 18 walkers. Crowds are
+    packed apart; only rooms with less than 1.5 m^2 of floor per walker may be refused."""
+    config = paper_ranges().hardest().replace(room_number=1)
+    refused = 0
+    for seed in range(60):
+        try:
+            check_scenario(build_scenario(config, seed, pedestrian_controller=mode, map_pool=60))
+        except PlacementError:
+            assert map_for(config, seed, map_pool=60).area / config.pedestrian_number < 1.5
+            refused += 1
+    assert refused <= 2
+
+
 def test_start_clearance_is_validated():
     with pytest.raises(ValueError, match="start_clearance"):
         EnvConfig(start_clearance=-0.1)
 
 
-def test_the_scripted_mix_is_unchanged_by_the_clearance_field():
-    """The config's scripted walkers were already drawn 0.3 m apart: the default keeps them bit for bit."""
+def test_scripted_walkers_are_drawn_0_3_m_apart_where_space_allows():
+    """Where the room is not crowded, the smallest clearance does not matter: walkers keep 0.3 m."""
     config = paper_ranges().moderate()
-    a = build_scenario(config, 3, map_pool=2)
-    b = build_scenario(config.replace(start_clearance=0.3), 3, map_pool=2)
-    assert all(np.array_equal(x.position, y.position) for x, y in zip(a.agents, b.agents))
+    for seed in range(10):
+        a = build_scenario(config, seed, map_pool=2)
+        b = build_scenario(config.replace(start_clearance=0.0), seed, map_pool=2)
+        assert all(np.array_equal(x.position, y.position) for x, y in zip(a.agents, b.agents))
+        pos = np.array([x.position for x in a.agents])
+        assert pairwise_gaps(pos, np.array([x.radius for x in a.agents])).min() >= 0.3 - 1e-9
 
 
 def robot_reaches_goal(scenario) -> bool:
