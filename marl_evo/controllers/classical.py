@@ -11,7 +11,8 @@ Both drive any agents of a batch (the robot or pedestrians), read the world stat
   clearance to other agents below ``safe_distance`` and to walls below ``wall_margin``. The
   navigation function lets it find its way through rooms and corridors without a separate planner;
   a planner can hand it a cost-to-go of its own instead (``act(..., cost_to_go=...)``: the
-  hierarchical navigator's global plan).
+  hierarchical navigator's global plan), and say which agents stand still (``standing=...``): those
+  are kept only ``standing_distance`` away, as they will not step into the arc.
 * ``"social_force"`` (`SocialForce`): Helbing and Molnar's social force model, reactive: a drive
   towards the goal at the preferred speed with relaxation time ``tau``, exponential repulsion from
   other agents (anisotropic: stronger from those ahead) and from the nearest wall. It heads straight
@@ -114,6 +115,16 @@ def navigation_field(
     return field, (float(lo[0]), float(lo[1])), float(resolution)
 
 
+def disc_segments(centres: np.ndarray, radii: np.ndarray, sides: int = 8) -> np.ndarray:
+    """Wall segments [k * sides, 4]: a regular polygon around each disc (centres [k, 2], radii [k]) that
+    holds the disc, so that a field or planner keeping a radius from walls keeps it from the discs."""
+    a = 2.0 * np.pi * np.arange(sides + 1) / sides
+    outer = np.asarray(radii, dtype=np.float64)[:, None] / math.cos(math.pi / sides)
+    x = centres[:, 0:1] + outer * np.cos(a)
+    y = centres[:, 1:2] + outer * np.sin(a)
+    return np.stack([x[:, :-1], y[:, :-1], x[:, 1:], y[:, 1:]], axis=-1).reshape(-1, 4)
+
+
 class _FieldStore:
     """Navigation fields of many agents in one flat array, for vectorised bilinear look-ups."""
 
@@ -130,14 +141,27 @@ class _FieldStore:
             del self.fields[key]
         self._dirty = True
 
-    def ensure(self, state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, resolution: float) -> np.ndarray:
-        """Slot numbers [M] of the agents' fields, computing the missing ones (at episode starts only)."""
+    def ensure(
+        self, state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, resolution: float,
+        standing: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Slot numbers [M] of the agents' fields, computing the missing ones (at episode starts only, and
+        where ``standing`` [E, N] is given, when the standing agents of the environment change: their
+        discs are walls of the field)."""
         for e, n in zip(e_idx.tolist(), n_idx.tolist()):
             goal = tuple(state.goal[e, n].tolist())
+            discs = ()
+            if standing is not None:
+                idx = np.flatnonzero(standing[e])
+                discs = tuple(np.round(np.concatenate([state.pos[e, idx].ravel(), idx]), 2).tolist())
+            goal_key = goal + discs
             hit = self.fields.get((e, n))
-            if hit is not None and hit[0] == state.key[e] and hit[1] == goal:
+            if hit is not None and hit[0] == state.key[e] and hit[1] == goal_key:
                 continue
             walls = state.walls[e, : state.n_walls[e]]
+            if discs:
+                walls = np.concatenate([walls, disc_segments(state.pos[e, idx], state.radius[e, idx])])
+            goal = goal_key
             field, origin, res = navigation_field(walls, state.goal[e, n], float(state.radius[e, n]), resolution)
             self.fields[(e, n)] = (state.key[e], goal, field, origin, res)
             self._dirty = True
@@ -191,6 +215,8 @@ class SamplingMPC(Controller):
         safe_distance: clearance [m] to other agents below which an arc is penalised (PerfScore: 0.3).
         wall_margin: clearance [m] to walls below which an arc is penalised; touching a wall is ruled out.
         resolution: cell side [m] of the navigation function.
+        standing_distance: the safe distance [m] to agents a caller says stand still (``act(...,
+            standing=...)``); they are predicted exactly, so a narrow gap between them can be taken.
     """
 
     observation = None
@@ -207,6 +233,7 @@ class SamplingMPC(Controller):
         collision_cost: float = 20.0,
         wall_weight: float = 10.0,
         discount: float = 0.85,
+        standing_distance: float = 0.1,
     ) -> None:
         if horizon < 1 or turns < 1 or not speeds:
             raise ValueError("mpc: horizon and turns must be >= 1 and speeds non-empty")
@@ -220,6 +247,7 @@ class SamplingMPC(Controller):
         self.collision_cost = float(collision_cost)
         self.wall_weight = float(wall_weight)
         self.discount = float(discount)
+        self.standing_distance = float(standing_distance)
         self._fields = _FieldStore()
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
@@ -228,16 +256,24 @@ class SamplingMPC(Controller):
     def act(
         self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,
         cost_to_go: Callable[[np.ndarray], np.ndarray] | None = None,
+        standing: np.ndarray | None = None,
     ) -> np.ndarray:
         """Actions of the masked agents. ``cost_to_go`` maps arc points [M, A, H, 2] of the masked agents
         (``np.nonzero`` order) to their cost-to-go [M, A, H]: a global plan from a planner (such as the
-        hierarchical navigator's) used instead of the navigation field; None: the navigation field."""
+        hierarchical navigator's) used instead of the navigation field; None: the navigation field.
+        ``standing`` [E, N] bool: agents known to stand still, kept ``standing_distance`` away (None:
+        every agent ``safe_distance``)."""
         actions = np.zeros(state.pos.shape)
         e_idx, n_idx = np.nonzero(mask)
         m = len(e_idx)
         if m == 0:
             return actions
-        slots = None if cost_to_go is not None else self._fields.ensure(state, e_idx, n_idx, self.resolution)
+        # agents among standing ones: those are walls of the navigation field, which replaces any plan
+        among = np.zeros(m, bool) if standing is None else standing[e_idx].any(axis=1)
+        if among.any():
+            slots = self._fields.ensure(state, e_idx, n_idx, self.resolution, standing)
+        else:
+            slots = None if cost_to_go is not None else self._fields.ensure(state, e_idx, n_idx, self.resolution)
         speed_f, turn_f = np.meshgrid(self.speeds, self.turn_fractions, indexing="ij")
         speed_f, turn_f = speed_f.ravel(), turn_f.ravel()  # [A]
         a = len(speed_f)
@@ -258,7 +294,12 @@ class SamplingMPC(Controller):
 
         # goal: the best geodesic distance along the arc (arcs through the goal score zero), tie-broken
         # by the distance at the arc's end
-        field = self._fields.lookup(slots, points) if cost_to_go is None else cost_to_go(points)  # [M, A, H]
+        if cost_to_go is None or among.all():
+            field = self._fields.lookup(slots, points)  # [M, A, H]
+        elif among.any():
+            field = np.where(among[:, None, None], self._fields.lookup(slots, points), cost_to_go(points))
+        else:
+            field = cost_to_go(points)
         cost = field.min(axis=2) + 0.05 * field[..., -1]
 
         # walls: exact clearance of every arc point; contact is ruled out
@@ -282,7 +323,11 @@ class SamplingMPC(Controller):
         other = state.present[e_idx].copy()
         other[np.arange(m), n_idx] = False
         clr = np.where(other[:, None, None, :], clr, np.inf)
-        near = np.maximum(self.safe_distance - clr, 0.0)
+        if standing is None:
+            near = np.maximum(self.safe_distance - clr, 0.0)
+        else:
+            safe = np.where(standing[e_idx], self.standing_distance, self.safe_distance)  # [M, N]
+            near = np.maximum(safe[:, None, None, :] - clr, 0.0)
         ped = (near**2).sum(axis=3) * self.pedestrian_weight + (clr < 0.0).sum(axis=3) * self.collision_cost
         cost = cost + (weights * ped).sum(axis=2)
 

@@ -11,6 +11,10 @@ agent's progress along it, batched over the agents it is asked about. It replans
 goal changes and when the agent strays more than ``corridor`` metres from its plan. The "global plan
 goal" of an agent is the farthest point of its plan ahead of it that is still within ``lookahead``
 metres (straight distance) of it; the local planner turns it into a waypoint.
+
+Standing agents (``update(..., standing=...)``) are temporary obstacles: a plan keeps its agent's disc
+off the discs of the standing agents within ``sense_range`` (the map's free space less those discs), and
+is made again when a standing agent it did not avoid comes to block it, or one it avoided moves off.
 """
 
 from __future__ import annotations
@@ -133,6 +137,7 @@ class _Plan:
     points: np.ndarray  # [Q, 2] resampled plan (just the goal when there is no path)
     progress: int  # index of the plan point nearest the agent so far
     found: bool  # a path exists (False: the plan is the goal alone)
+    avoid: np.ndarray  # [k] the standing agents the plan goes around
 
 
 class GlobalPlanner:
@@ -146,14 +151,15 @@ class GlobalPlanner:
         corridor: replan when the agent is farther than this [m] from its plan.
         spacing: distance [m] between resampled plan points.
         window: how far ahead [m] along the plan the agent's nearest point is searched for each step.
+        sense_range: standing agents within this distance [m] of the agent are planned around.
     """
 
     def __init__(
         self, margin: float = 0.1, lookahead: float = 3.0, corridor: float = 1.0, spacing: float = 0.1,
-        window: float = 3.0,
+        window: float = 3.0, sense_range: float = 6.0,
     ) -> None:
         for name, value in (("margin", margin), ("lookahead", lookahead), ("corridor", corridor),
-                            ("spacing", spacing), ("window", window)):
+                            ("spacing", spacing), ("window", window), ("sense_range", sense_range)):
             if not (math.isfinite(value) and value >= 0.0) or (name != "margin" and value <= 0.0):
                 raise ValueError(f"GlobalPlanner {name} = {value!r}: expected a positive number")
         self.margin = float(margin)
@@ -161,6 +167,7 @@ class GlobalPlanner:
         self.corridor = float(corridor)
         self.spacing = float(spacing)
         self.window = max(1, round(window / spacing))
+        self.sense_range = float(sense_range)
         self.plans: dict[tuple[int, int], _Plan] = {}
         self.replans = 0
 
@@ -170,21 +177,52 @@ class GlobalPlanner:
         for key in [k for k in self.plans if k[0] in gone]:
             del self.plans[key]
 
-    def _plan(self, state: WorldState, e: int, n: int) -> _Plan:
+    def _plan(self, state: WorldState, e: int, n: int, standing: np.ndarray | None = None) -> _Plan:
         world = map_from_walls(state.walls[e, : state.n_walls[e]])
         goal = state.goal[e, n]
+        avoid = self._sensed(state, e, n, standing)
+        worlds = [world]
+        if len(avoid):
+            worlds.insert(0, _with_discs(world, state.pos[e, avoid], state.radius[e, avoid]))
         path = None
-        for margin in sorted({self.margin, min(self.margin, 0.1), 0.0}, reverse=True):
-            path = plan_path(world, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
+        for w in worlds:
+            for margin in sorted({self.margin, min(self.margin, 0.1), 0.0}, reverse=True):
+                path = plan_path(w, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
+                if path is not None:
+                    break
             if path is not None:
                 break
+            avoid = avoid[:0]
         found = path is not None
         points = resample(path, self.spacing) if found else goal[None].copy()
-        return _Plan(int(state.key[e]), (float(goal[0]), float(goal[1])), points, 0, found)
+        return _Plan(int(state.key[e]), (float(goal[0]), float(goal[1])), points, 0, found, avoid)
 
-    def update(self, state: WorldState, mask: np.ndarray) -> np.ndarray:
+    def _sensed(self, state: WorldState, e: int, n: int, standing: np.ndarray | None) -> np.ndarray:
+        """The standing agents of environment ``e`` within ``sense_range`` of agent ``n`` (not itself)."""
+        if standing is None:
+            return np.zeros(0, np.int64)
+        near = standing[e].copy()
+        near[n] = False
+        gap = state.pos[e] - state.pos[e, n]
+        near &= np.hypot(gap[:, 0], gap[:, 1]) <= self.sense_range
+        return np.flatnonzero(near)
+
+    def _stale(self, state: WorldState, e: int, n: int, plan: _Plan, standing: np.ndarray) -> bool:
+        """Whether a plan must be made again for the standing agents: one it went around moves off, or
+        one it did not avoid blocks its next ``2 x lookahead`` metres."""
+        if len(plan.avoid) and not standing[e, plan.avoid].all():
+            return True
+        new = np.setdiff1d(self._sensed(state, e, n, standing), plan.avoid, assume_unique=True)
+        if len(new) == 0 or not plan.found:
+            return False
+        ahead = plan.points[plan.progress : plan.progress + round(2.0 * self.lookahead / self.spacing) + 1]
+        reach = state.radius[e, new] + state.radius[e, n]
+        d = np.hypot(ahead[:, None, 0] - state.pos[e, new, 0], ahead[:, None, 1] - state.pos[e, new, 1])
+        return bool((d < reach[None, :]).any())
+
+    def update(self, state: WorldState, mask: np.ndarray, standing: np.ndarray | None = None) -> np.ndarray:
         """The plan goals [M, 2] (world frame) of the agents in ``mask`` [E, N] (``np.nonzero`` order),
-        (re)planning where needed."""
+        (re)planning where needed; ``standing`` [E, N]: the agents to plan around (None: none)."""
         e_idx, n_idx = np.nonzero(mask)
         m = len(e_idx)
         if m == 0:
@@ -194,14 +232,17 @@ class GlobalPlanner:
             plan = self.plans.get((e, n))
             goal = (float(state.goal[e, n, 0]), float(state.goal[e, n, 1]))
             if plan is None or plan.key != int(state.key[e]) or plan.goal != goal:
-                plan = self.plans[(e, n)] = self._plan(state, e, n)
+                plan = self.plans[(e, n)] = self._plan(state, e, n, standing)
+            elif standing is not None and self._stale(state, e, n, plan, standing):
+                plan = self.plans[(e, n)] = self._plan(state, e, n, standing)
+                self.replans += 1
             plans.append(plan)
         pos = state.pos[e_idx, n_idx]
         nearest, dist = self._nearest(plans, pos)
         stray = np.flatnonzero(dist > self.corridor)
         for i in stray.tolist():
             e, n = int(e_idx[i]), int(n_idx[i])
-            plans[i] = self.plans[(e, n)] = self._plan(state, e, n)
+            plans[i] = self.plans[(e, n)] = self._plan(state, e, n, standing)
             self.replans += 1
         if len(stray):
             nearest, dist = self._nearest(plans, pos)
@@ -273,6 +314,19 @@ class GlobalPlanner:
                 points[i, : len(idx)] = plan.points[idx]
                 to_go[i, : len(idx)] = (len(plan.points) - 1 - idx) * self.spacing
         return points, to_go
+
+
+def _with_discs(world: Map | None, centres: np.ndarray, radii: np.ndarray) -> Map | None:
+    """``world`` with discs (centres [k, 2], radii [k]) cut out of its free space (the polygons hold the
+    whole disc); an open plane (None) stays one: there the wrapped controller goes around on its own."""
+    if world is None:
+        return None
+    outer = np.asarray(radii, dtype=np.float64) / math.cos(math.pi / 16) + 0.005
+    discs = shapely.union_all(shapely.buffer(shapely.points(centres), outer, quad_segs=4))
+    free = world.free.difference(discs)
+    if free.is_empty or free.geom_type not in ("Polygon", "MultiPolygon"):
+        return world
+    return Map(free, "walls")
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -12,6 +12,12 @@ sampling MPC) and drives the agents it is given. Each step, for each driven agen
 3. hands the wrapped controller a view of the world state in which the agent's goal is the waypoint,
    builds the wrapped controller's own observation kind from that view, and returns its actions.
 
+Agents that stand still (`StandingTracker`: not moved for a second) are temporary obstacles
+(``avoid_standing``): the global plan goes around their discs (replanned when they move off or a new
+one blocks it), and a wrapped controller that takes them (the MPC's ``standing``) is told which they
+are and keeps its real goal, planning around them on its own navigation field (the gap waypoint,
+planned on the walls, would lead it into local minima in front of them).
+
 Option: GA3C-CADRL sees only agents, so ``walls_as_neighbours`` adds the nearest wall points of the
 scan to its observation as standing discs (one per sector around the agent).
 
@@ -32,6 +38,7 @@ import numpy as np
 from marl_evo.controllers.base import Controller
 from marl_evo.planning.gap_planner import gap_waypoints, reachable
 from marl_evo.planning.global_planner import GlobalPlanner
+from marl_evo.planning.standing import StandingTracker
 from marl_evo.sensors.ga3c import ga3c_observation
 from marl_evo.sensors.observation import observe, to_frame
 from marl_evo.world.geometry import lidar_scan
@@ -61,6 +68,8 @@ class WaypointNavigator(Controller):
         gap_options: keyword arguments of `marl_evo.planning.gap_planner.find_gaps`.
         walls_as_neighbours: a wrapped controller reading GA3C-CADRL observations (which hold no walls)
             also sees the nearest walls of its scan as standing discs (see `_ga3c_with_walls`).
+        avoid_standing: plan around agents that stand still (default); False: plans see the walls alone.
+        standing: the tracker that says which agents stand still (default: `StandingTracker()`).
     """
 
     observation = None
@@ -75,6 +84,8 @@ class WaypointNavigator(Controller):
         planner: GlobalPlanner | None = None,
         gap_options: dict[str, Any] | None = None,
         walls_as_neighbours: bool = False,
+        avoid_standing: bool = True,
+        standing: StandingTracker | None = None,
     ) -> None:
         if not isinstance(inner, Controller):
             raise TypeError(f"WaypointNavigator wraps a Controller, got {type(inner).__name__}")
@@ -88,7 +99,12 @@ class WaypointNavigator(Controller):
         self.gap_options = dict(gap_options or {})
         self.min_advance = float(self.gap_options.get("min_advance", 0.3))
         self.walls_as_neighbours = bool(walls_as_neighbours)
-        self._takes_plan = "cost_to_go" in inspect.signature(inner.act).parameters
+        self.avoid_standing = bool(avoid_standing)
+        self.standing = standing if standing is not None else StandingTracker()
+        params = inspect.signature(inner.act).parameters
+        self._takes_plan = "cost_to_go" in params
+        self._takes_standing = "standing" in params
+        self._standing: np.ndarray | None = None
         self.waypoints: np.ndarray | None = None
         """[E, N, 2] the last waypoint of every agent driven so far (NaN where none): for drawing."""
         self.plan_goals: np.ndarray | None = None
@@ -96,6 +112,7 @@ class WaypointNavigator(Controller):
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         self.planner.reset(envs)
+        self.standing.reset(envs)
         if self.waypoints is not None and self.waypoints.shape[:2] == state.pos.shape[:2]:
             self.waypoints[envs] = np.nan
             self.plan_goals[envs] = np.nan
@@ -115,7 +132,9 @@ class WaypointNavigator(Controller):
     def _waypoints(self, state: WorldState, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(waypoints [M, 2], the walls-only scans [M, B] they were planned on)."""
         e_idx, n_idx = np.nonzero(mask)
-        plan_goals = self.planner.update(state, mask)
+        standing = self.standing.update(state) & ~mask if self.avoid_standing else None
+        self._standing = standing
+        plan_goals = self.planner.update(state, mask, standing)
         pos = state.pos[e_idx, n_idx]
         heading = state.heading[e_idx, n_idx]
         no_discs = np.zeros(state.present.shape, bool)
@@ -181,6 +200,11 @@ class WaypointNavigator(Controller):
         waypoints, ranges = self._waypoints(state, mask)
         goal = state.goal.copy()
         goal[mask] = waypoints
+        if self._takes_standing and self._standing is not None:
+            # a controller that takes the standing agents (the MPC) plans around them on its own field
+            # to the real goal: keep that goal, so the field is made once per standing set
+            among = mask & self._standing.any(axis=1, keepdims=True)
+            goal[among] = state.goal[among]
         view = dataclasses.replace(state, goal=goal)
         kind = self.inner.observation
         if kind == "ga3c" and self.walls_as_neighbours:
@@ -189,9 +213,12 @@ class WaypointNavigator(Controller):
             inner_obs = observe(view, mask, kind, self.lidar_beams, self.lidar_range, self.max_neighbours)
         else:
             inner_obs = None
+        extra: dict[str, Any] = {}
         if self._takes_plan:
-            return self.inner.act(view, mask, inner_obs, cost_to_go=self.plan_cost(mask, waypoints))
-        return self.inner.act(view, mask, inner_obs)
+            extra["cost_to_go"] = self.plan_cost(mask, waypoints)
+        if self._takes_standing and self._standing is not None:
+            extra["standing"] = self._standing
+        return self.inner.act(view, mask, inner_obs, **extra)
 
     def plan_cost(self, mask: np.ndarray, waypoints: np.ndarray) -> PlanCost:
         """The cost-to-go of the masked agents' global plans (see `PlanCost`)."""

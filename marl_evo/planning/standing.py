@@ -1,0 +1,59 @@
+"""Which agents stand still: the navigator plans around them as temporary obstacles.
+
+A standing pedestrian is in the robot's scan and its neighbour observation, so the robot can tell it
+has not moved for a while. `StandingTracker` keeps, per environment slot and agent, the position where
+the agent last moved and the time since; an agent that stayed within ``still_distance`` of that anchor
+for ``still_time`` seconds counts as standing until it leaves it again. Episodes reset their slots.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_evo.world.state import WorldState
+
+__all__ = ["StandingTracker"]
+
+
+class StandingTracker:
+    """Still-time of every agent of a batch of environments, from the positions it is shown each step.
+
+    Args:
+        still_time: seconds without moving after which an agent counts as standing.
+        still_distance: an agent that stays within this distance [m] of where it stopped is not moving.
+    """
+
+    def __init__(self, still_time: float = 1.0, still_distance: float = 0.05) -> None:
+        if not (still_time >= 0.0 and np.isfinite(still_time)):
+            raise ValueError(f"StandingTracker still_time = {still_time!r}: expected a number >= 0")
+        if not (still_distance > 0.0 and np.isfinite(still_distance)):
+            raise ValueError(f"StandingTracker still_distance = {still_distance!r}: expected a positive number")
+        self.still_time = float(still_time)
+        self.still_distance = float(still_distance)
+        self._anchor: np.ndarray | None = None  # [E, N, 2] where each agent last moved
+        self._since: np.ndarray | None = None  # [E, N] step at which it got there
+        self._seen: np.ndarray | None = None  # [E] step count last seen (-1: new episode)
+
+    def reset(self, envs: np.ndarray) -> None:
+        """Forget environments ``envs`` (new episodes)."""
+        if self._seen is not None:
+            self._seen[np.asarray(envs, dtype=np.int64)] = -1
+
+    def update(self, state: WorldState) -> np.ndarray:
+        """[E, N] bool: the present agents that have stood still for ``still_time`` (call once per step)."""
+        e, n = state.pos.shape[:2]
+        if self._anchor is None or self._anchor.shape[:2] != (e, n):
+            self._anchor = state.pos.copy()
+            self._since = np.repeat(state.step_count[:, None], n, axis=1).astype(np.int64)
+            self._seen = np.full(e, -1, np.int64)
+        step = state.step_count.astype(np.int64)
+        fresh = (self._seen < 0) | (step < self._seen)  # a new episode in the slot
+        self._anchor[fresh] = state.pos[fresh]
+        self._since[fresh] = step[fresh, None]
+        gap = state.pos - self._anchor
+        moved = np.hypot(gap[..., 0], gap[..., 1]) > self.still_distance
+        self._anchor[moved] = state.pos[moved]
+        self._since = np.where(moved, step[:, None], self._since)
+        self._seen = step.copy()
+        still_for = (step[:, None] - self._since) * state.dt[:, None]
+        return state.present & (still_for >= self.still_time - 1e-9)
