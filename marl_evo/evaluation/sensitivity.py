@@ -36,6 +36,7 @@ from marl_evo.config import DESIGN_VARIABLES, EnvConfig, VariableRanges, paper_r
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import EpisodeRecord, mean_interval, wilson_interval
+from marl_evo.policies.registry import split_navigator
 
 __all__ = [
     "PAPER_RANKING",
@@ -356,6 +357,9 @@ def _fmt(v: float, digits: int = 3) -> str:
 
 
 def _short(spec: str) -> str:
+    prefix, inner = split_navigator(spec)
+    if prefix:
+        return prefix + _short(inner)
     if spec.startswith("ga3c-cadrl:"):
         return f"GA3C-CADRL ({Path(spec[len('ga3c-cadrl:'):]).name})"
     return Path(spec).name if "/" in spec else spec

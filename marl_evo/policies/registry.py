@@ -39,6 +39,7 @@ from marl_evo.sensors.observation import observation_size
 
 __all__ = [
     "NAVIGATOR_PREFIX",
+    "split_navigator",
     "POLICY_FORMAT",
     "GA3CPolicy",
     "NavigatorPolicy",
@@ -212,6 +213,17 @@ class NavigatorPolicy(RobotPolicy):
 
 
 # ---------------------------------------------------------------------------------------------- load
+def split_navigator(spec: str) -> tuple[str, str]:
+    """(``"wp+"``, ``"wp+walls+"`` or ``""``, the wrapped spec): the navigator prefix of a spec and the rest."""
+    spec = spec.strip()
+    if not spec.startswith(NAVIGATOR_PREFIX):
+        return "", spec
+    inner = spec[len(NAVIGATOR_PREFIX) :].strip()
+    if inner.startswith(WALLS_OPTION):
+        return NAVIGATOR_PREFIX + WALLS_OPTION, inner[len(WALLS_OPTION) :].strip()
+    return NAVIGATOR_PREFIX, inner
+
+
 def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     """The policy named by ``spec`` (see the module docstring). With ``config``, also check that the
     policy's observation fits that config's sensors."""
