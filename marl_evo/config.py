@@ -34,6 +34,8 @@ DESIGN_VARIABLES: tuple[str, ...] = (
 
 INTEGER_VARIABLES = frozenset({"room_number", "pedestrian_number"})
 INITIAL_HEADINGS = ("random", "goal")
+VELOCITY_ESTIMATES = ("exact", "difference", "kalman")
+"""How a policy sees other agents' velocities (`marl_evo.sensors.estimation`)."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ _ENV_BOUNDS: dict[str, _Bound] = {
     "random_walk_period": _Bound(0.0, 60.0, low_open=True),
     "random_walk_range": _Bound(0.0, 50.0, low_open=True),
     "start_clearance": _Bound(0.0, 5.0),
+    "sensing_noise": _Bound(0.0, 10.0),
 }
 
 
@@ -201,6 +204,12 @@ class EnvConfig:
     """Where agents with goals point at the start: "random" or "goal" (as gym-collision-avoidance does)."""
     end_on_collision: bool = True
     """Training episodes end at a collision; evaluation suites set False and count events."""
+    sensing_noise: float = 0.0
+    """Standard deviation [m] of Gaussian noise on the positions a policy sees of other agents (0: exact;
+    see `marl_evo.sensors.estimation`)."""
+    velocity_estimate: str = "exact"
+    """Other agents' velocities as a policy sees them: "exact", "difference" (of the noisy positions) or
+    "kalman" (a constant-velocity Kalman filter per agent over the noisy positions)."""
     reward: PerfScoreConfig = field(default_factory=PerfScoreConfig)
 
     def __post_init__(self) -> None:
@@ -218,6 +227,10 @@ class EnvConfig:
         if self.initial_heading not in INITIAL_HEADINGS:
             raise ValueError(
                 f"EnvConfig.initial_heading = {self.initial_heading!r}: expected one of {list(INITIAL_HEADINGS)}"
+            )
+        if self.velocity_estimate not in VELOCITY_ESTIMATES:
+            raise ValueError(
+                f"EnvConfig.velocity_estimate = {self.velocity_estimate!r}: expected one of {list(VELOCITY_ESTIMATES)}"
             )
         if not isinstance(self.end_on_collision, bool):
             raise ValueError(f"EnvConfig.end_on_collision = {self.end_on_collision!r}: expected true or false")

@@ -45,6 +45,7 @@ __all__ = [
     "NavigatorPolicy",
     "RobotPolicy",
     "ScriptedPolicy",
+    "SensedPolicy",
     "TorchPolicy",
     "load",
     "spec_help",
@@ -224,9 +225,46 @@ def split_navigator(spec: str) -> tuple[str, str]:
     return NAVIGATOR_PREFIX, inner
 
 
+class SensedPolicy(RobotPolicy):
+    """A policy that sees other agents through `marl_evo.sensors.estimation.EstimatedSensing` (the
+    config's ``sensing_noise`` and ``velocity_estimate``); everything else is the wrapped policy's."""
+
+    def __init__(self, inner: RobotPolicy, config: EnvConfig) -> None:
+        self.inner = inner
+        self.spec = inner.spec
+        self.observation = inner.observation
+        self.sigma = config.sensing_noise
+        self.velocity = config.velocity_estimate
+        self.sensors = {
+            "lidar_beams": config.lidar_beams,
+            "lidar_range": config.lidar_range,
+            "max_neighbours": config.max_neighbours,
+        }
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.inner(obs)
+
+    def as_controller(self) -> Controller:
+        from marl_evo.sensors.estimation import EstimatedSensing
+
+        return EstimatedSensing(self.inner.as_controller(), self.sigma, self.velocity, **self.sensors)
+
+    @property
+    def controller_key(self) -> str:
+        return f"sensed({self.sigma:g},{self.velocity}):{self.inner.controller_key}"
+
+
 def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     """The policy named by ``spec`` (see the module docstring). With ``config``, also check that the
-    policy's observation fits that config's sensors."""
+    policy's observation fits that config's sensors; a config with estimated sensing (``sensing_noise``
+    > 0 or ``velocity_estimate`` not "exact") wraps the policy in `SensedPolicy`."""
+    policy = _load(spec, config)
+    if config is not None and (config.sensing_noise > 0.0 or config.velocity_estimate != "exact"):
+        return SensedPolicy(policy, config)
+    return policy
+
+
+def _load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"policy spec {spec!r}: expected {spec_help()}")
     spec = spec.strip()
@@ -241,7 +279,7 @@ def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
                 f"followed by {spec_help()}"
             )
         canonical = f"{NAVIGATOR_PREFIX}{WALLS_OPTION if walls else ''}{inner}"
-        return NavigatorPolicy(canonical, load(inner, config), config, walls_as_neighbours=walls)
+        return NavigatorPolicy(canonical, _load(inner, config), config, walls_as_neighbours=walls)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
     if spec in scripted_names():
