@@ -33,6 +33,8 @@ __all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "r
 
 _MAP_CACHE_SIZE = 64
 _maps: OrderedDict[bytes, Map | None] = OrderedDict()
+_PATH_CACHE_SIZE = 256
+_paths: OrderedDict[tuple, tuple[Map | None, np.ndarray | None]] = OrderedDict()
 
 
 def map_from_walls(walls: np.ndarray) -> Map | None:
@@ -106,6 +108,23 @@ def plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance:
         path = np.concatenate([start[None], path])
     if not free[1]:
         path = np.concatenate([path, goal[None]])
+    return path
+
+
+def cached_plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance: float) -> np.ndarray | None:
+    """`plan_path`, remembered per (map, start, goal, clearance): the runs of a suite cell that start
+    every episode from the same pose on the same map (a 120 m path takes seconds to tighten) plan once."""
+    start = np.asarray(start, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal, dtype=np.float64).reshape(2)
+    key = (id(world), start.tobytes(), goal.tobytes(), float(clearance))
+    hit = _paths.get(key)
+    if hit is not None and hit[0] is world:
+        _paths.move_to_end(key)
+        return None if hit[1] is None else hit[1].copy()
+    path = plan_path(world, start, goal, clearance)
+    _paths[key] = (world, None if path is None else path.copy())  # the map held: its id stays unique
+    if len(_paths) > _PATH_CACHE_SIZE:
+        _paths.popitem(last=False)
     return path
 
 
@@ -186,8 +205,9 @@ class GlobalPlanner:
             worlds.insert(0, _with_discs(world, state.pos[e, avoid], state.radius[e, avoid]))
         path = None
         for w in worlds:
+            planner = cached_plan_path if w is world else plan_path
             for margin in sorted({self.margin, min(self.margin, 0.1), 0.0}, reverse=True):
-                path = plan_path(w, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
+                path = planner(w, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
                 if path is not None:
                     break
             if path is not None:

@@ -49,6 +49,12 @@ __all__ = ["PlanCost", "WaypointNavigator"]
 SIGHT_INFLATION = 1.05
 """A plan point is in sight when a disc of this x the agent's radius runs straight to it on the scan (the
 plan itself keeps radius + margin from the walls)."""
+WALL_BLIND_MARGIN = 0.4
+"""A wrapped controller that sees no walls (GA3C-CADRL observations) gets plans keeping this margin [m]
+over its radius from the walls where they can (0.1 m for the others) ..."""
+WALL_BLIND_SIGHT = 1.5
+"""... and plan points in sight of a disc this x its radius (it cuts straight at its waypoint, corners
+included). Chosen on rooms4_slow_walkers seeds 1000-1199 (docs/navigation.md): 69% -> 84.5%."""
 WALL_SECTORS = 12
 """Walls as neighbours: one standing disc per sector of this many equal sectors around the agent..."""
 WALL_DISC = 0.2
@@ -64,12 +70,15 @@ class WaypointNavigator(Controller):
         inner: the wrapped controller (it reads the waypoint as its goal).
         lidar_beams, lidar_range, max_neighbours: the sensors of the simulation (the config's), for the
             waypoint planner's scan and the wrapped controller's observation.
-        planner: the global planner (default: `GlobalPlanner()`).
+        planner: the global planner (default: `GlobalPlanner()`, with margin `WALL_BLIND_MARGIN` for a
+            wrapped controller reading GA3C-CADRL observations, which hold no walls).
         gap_options: keyword arguments of `marl_evo.planning.gap_planner.find_gaps`.
         walls_as_neighbours: a wrapped controller reading GA3C-CADRL observations (which hold no walls)
             also sees the nearest walls of its scan as standing discs (see `_ga3c_with_walls`).
         avoid_standing: plan around agents that stand still (default); False: plans see the walls alone.
         standing: the tracker that says which agents stand still (default: `StandingTracker()`).
+        sight_inflation: a plan point is in sight when a disc of this x the agent's radius runs straight
+            to it on the scan (default `SIGHT_INFLATION`; `WALL_BLIND_SIGHT` for GA3C-CADRL observations).
     """
 
     observation = None
@@ -86,6 +95,7 @@ class WaypointNavigator(Controller):
         walls_as_neighbours: bool = False,
         avoid_standing: bool = True,
         standing: StandingTracker | None = None,
+        sight_inflation: float | None = None,
     ) -> None:
         if not isinstance(inner, Controller):
             raise TypeError(f"WaypointNavigator wraps a Controller, got {type(inner).__name__}")
@@ -95,11 +105,15 @@ class WaypointNavigator(Controller):
         self.lidar_beams = int(lidar_beams)
         self.lidar_range = float(lidar_range)
         self.max_neighbours = int(max_neighbours)
-        self.planner = planner if planner is not None else GlobalPlanner()
+        blind = inner.observation == "ga3c"  # sees agents only
+        self.planner = planner if planner is not None else GlobalPlanner(margin=WALL_BLIND_MARGIN if blind else 0.1)
         self.gap_options = dict(gap_options or {})
         self.min_advance = float(self.gap_options.get("min_advance", 0.3))
         self.walls_as_neighbours = bool(walls_as_neighbours)
         self.avoid_standing = bool(avoid_standing)
+        if sight_inflation is None:
+            sight_inflation = WALL_BLIND_SIGHT if blind else SIGHT_INFLATION
+        self.sight_inflation = float(sight_inflation)
         self.standing = standing if standing is not None else StandingTracker()
         params = inspect.signature(inner.act).parameters
         self._takes_plan = "cost_to_go" in params
@@ -189,7 +203,7 @@ class WaypointNavigator(Controller):
         segment = np.cumprod(dist <= self.planner.lookahead, axis=1).astype(bool)
         # plan points keep radius + margin from the walls: a straight run to one needs only a little
         # more than the radius; points underfoot would stall the wrapped controller
-        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, SIGHT_INFLATION)
+        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, self.sight_inflation)
         last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
         pick = local[np.arange(len(local)), last]
         return np.where(ok.any(axis=1)[:, None], pick, plan_goal_local)
