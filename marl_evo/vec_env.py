@@ -60,6 +60,8 @@ __all__ = ["LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
 
 TRAINING_SEED_BASE = 2**31
 """Training episode seeds lie in [2**31, 2**62): evaluation seeds below 2**31 are never trained on."""
+FIRST_COLLISION_TERMS = ("first_goal", "first_wall", "first_pedestrian")
+"""Accumulators of the PerfScore terms up to and including the step of the robot's first collision."""
 SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
 PLACEMENT_TRIES = 20
@@ -197,7 +199,8 @@ class CrowdVecEnv(VecEnv):
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
-        self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collision", "collisions")}
+        self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collision", "collisions",
+                                              *FIRST_COLLISION_TERMS)}
         self._started = curriculum is None or curriculum.updates > 0
         if self._started:
             self.reset()
@@ -320,6 +323,9 @@ class CrowdVecEnv(VecEnv):
 
         for name in ("goal", "wall", "pedestrian", "progress", "collision"):
             self._acc[name] += getattr(score, name)[:, ROBOT]
+        clean = self._acc["collisions"] == 0  # up to and including the step of the first collision
+        for name, term in zip(FIRST_COLLISION_TERMS, ("goal", "wall", "pedestrian")):
+            self._acc[name] += np.where(clean, getattr(score, term)[:, ROBOT], 0.0)
         self._acc["collisions"] += result.wall_collision[:, ROBOT] | result.pedestrian_collision[:, ROBOT]
         self.episode_length_buf += 1
 
@@ -358,15 +364,17 @@ class CrowdVecEnv(VecEnv):
         return obs, rewards, dones, {"time_outs": time_outs, "log": log}
 
     def _outcomes(self, ended: np.ndarray, values: dict[str, Any]) -> list[Any]:
-        """The finished robot episodes of slots ``ended`` as the curriculum sees them."""
+        """The finished robot episodes of slots ``ended`` as the curriculum sees them. Their PerfScore is the
+        paper's episode PerfScore, summed up to the first collision (as the scoring episodes end there),
+        also when training lets episodes go on after collisions: the gate and the fitness read it."""
         from marl_evo.curriculum.base import EpisodeOutcome
 
+        goal, wall, ped = (self._acc[name][ended] for name in FIRST_COLLISION_TERMS)
         return [
             EpisodeOutcome(
                 config=self.sim.configs[int(env)], source=self._sources[int(env)],
-                perfscore=float(values["Episode/perfscore"][j]), goal_term=float(values["Episode/term_goal"][j]),
-                wall_term=float(values["Episode/term_wall"][j]),
-                pedestrian_term=float(values["Episode/term_pedestrian"][j]),
+                perfscore=float(goal[j] + wall[j] + ped[j]), goal_term=float(goal[j]), wall_term=float(wall[j]),
+                pedestrian_term=float(ped[j]),
                 success=bool(values["Episode/success"][j]), collisions=int(self._acc["collisions"][env]),
                 length=int(values["Episode/length"][j]),
             )

@@ -1,4 +1,4 @@
-"""Scoring a config some of whose seeds cannot place the crowd apart (one small room, 17 walkers):
+"""Scoring a config some of whose seeds cannot place the crowd apart (one small room, 24 walkers):
 those seeds are replaced by the next ones after the block, in order, and scoring does not fail."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from marl_evo.world.scenario import build_scenario
 
 CROWDED = paper_ranges().base.replace(
     room_number=1, room_size=0.5004229768435964, corridor_width=0.7224306626010872, convexity=4.0,
-    pedestrian_number=17, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, time_limit=3.0,
+    pedestrian_number=24, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, time_limit=3.0,
 )
 SEEDS = list(range(2**31, 2**31 + 10))
 
