@@ -1,4 +1,5 @@
-"""Shared fixtures: where the published GA3C-CADRL checkpoint lives, if it is there at all."""
+"""Shared fixtures: where the published GA3C-CADRL checkpoint lives, if it is there at all; one local
+2-CPU Ray cluster for every Ray test of a session."""
 
 from __future__ import annotations
 
@@ -26,3 +27,14 @@ def ga3c_dir() -> Path:
 @pytest.fixture(scope="session")
 def ga3c_prefix(ga3c_dir: Path) -> str:
     return str(ga3c_dir / "network_01900000")
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    ray = pytest.importorskip("ray", reason="Ray is not installed (optional extra: pip install 'marl-evo[ray]')")
+    here = Path(__file__).resolve().parent
+    path = os.pathsep.join([str(here / "evaluation"), str(REPO_ROOT), os.environ.get("PYTHONPATH", "")])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": path}})  # workers import the test helpers
+    yield ray
+    ray.shutdown()

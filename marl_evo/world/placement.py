@@ -163,6 +163,8 @@ def separate_discs(
     fixed = np.asarray(fixed, dtype=np.float64).reshape(-1, 2)
     fixed_radii = np.asarray(fixed_radii, dtype=np.float64)
     wall_clearance = np.asarray(wall_clearance, dtype=np.float64)
+    if len(world_map.walls) and _too_dense(world_map, r, gap):
+        return None
     out = _relax(world_map, np.asarray(points, dtype=np.float64), r, wall_clearance, fixed, fixed_radii, gap,
                  iterations)
     if out is None and len(world_map.walls):  # jammed: start again from a spread-out placement
@@ -170,6 +172,18 @@ def separate_discs(
         if start is not None:
             out = _relax(world_map, start, r, wall_clearance, fixed, fixed_radii, gap, 2 * iterations)
     return out
+
+
+MAX_DENSITY = 0.8
+"""Share of the free floor that the movable discs, each grown by half the gap, may cover at most
+(random close packings of discs cover about 0.82); denser crowds are refused at once."""
+
+
+def _too_dense(world_map: Map, r: np.ndarray, gap: float) -> bool:
+    """The movable discs alone (the fixed ones may overlap each other: a path drawn as discs) would cover
+    more than `MAX_DENSITY` of the floor."""
+    covered = np.pi * np.sum((r + gap / 2) ** 2)
+    return bool(covered > MAX_DENSITY * world_map.area)
 
 
 def _spread_out(world_map: Map, r: np.ndarray, wall_clearance: np.ndarray, fixed: np.ndarray,

@@ -76,8 +76,10 @@ class AgentSpec:
         plan = self.plan
         if plan.circle_radius > 0.0:
             return plan.circle_omega == 0.0
-        w = plan.waypoints
-        return plan.speed_range[1] <= 0.0 or len(w) == 0 or bool(np.all(w == self.position))
+        if plan.speed_range[1] <= 0.0 or len(plan.waypoints) == 0:
+            return True
+        here = self.position.tolist()
+        return all(p == here for p in plan.waypoints.tolist())  # every waypoint where it stands
 
 
 @dataclass(frozen=True)

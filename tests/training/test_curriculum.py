@@ -123,16 +123,11 @@ def test_resume_after_a_real_kill(tmp_path):
     assert _log_bytes(straight) == _log_bytes(run)
 
 
-def test_scoring_on_a_pool_and_on_ray_gives_the_same_run(tmp_path):
-    ray = pytest.importorskip("ray")
+def test_scoring_on_a_pool_and_on_ray_gives_the_same_run(tmp_path, ray_cluster):
     config = write(tmp_path / "run.toml", tiny_curriculum(curriculum_file(tmp_path, "learnability"), iterations=2))
     inline = train(config, tmp_path / "inline", quiet=True, evaluate=False)
     pooled = train(config, tmp_path / "pool", quiet=True, evaluate=False, workers=2)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        on_ray = train(config, tmp_path / "ray", quiet=True, evaluate=False, executor="ray", workers=2)
-    finally:
-        ray.shutdown()
+    on_ray = train(config, tmp_path / "ray", quiet=True, evaluate=False, executor="ray", workers=2)
     assert read_log(inline)[-1]["scoring_episodes"] > 0
     for other in (pooled, on_ray):
         assert same(actor_weights(inline), actor_weights(other))
