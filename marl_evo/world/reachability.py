@@ -102,22 +102,29 @@ def _grid_bfs_path(free, sr, sc, gr, gc):  # pragma: no cover - compiled
     return out
 
 
+def _disc_window(world_map: Map, shape: tuple[int, int], px: float, py: float, rr: float, pad: int):
+    """The working grid's window around a disc (``pad`` cells beyond it) as (rows, cols) slices, and
+    which of its cell centres lie inside the disc; None when the window is empty."""
+    g = world_map._grid()
+    res, (x0, y0) = g["res"], g["origin"]
+    h, w = shape
+    r0, r1 = max(int((py - rr - y0) / res) - pad, 0), min(int((py + rr - y0) / res) + pad + 1, h)
+    c0, c1 = max(int((px - rr - x0) / res) - pad, 0), min(int((px + rr - x0) / res) + pad + 1, w)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    yc = y0 + (np.arange(r0, r1) + 0.5) * res
+    xc = x0 + (np.arange(c0, c1) + 0.5) * res
+    return (slice(r0, r1), slice(c0, c1)), (xc[None, :] - px) ** 2 + (yc[:, None] - py) ** 2 < rr * rr
+
+
 def _robot_free_cells(world_map: Map, robot_radius: float, standing: np.ndarray, reach: np.ndarray) -> np.ndarray:
     """bool [H, W] on the map's working grid: the cell centre keeps ``robot_radius`` from the walls and
     is farther than ``reach`` from every standing centre."""
     free = world_map.clearance_mask(robot_radius).copy()
-    g = world_map._grid()
-    res, (x0, y0) = g["res"], g["origin"]
-    h, w = free.shape
     for (px, py), rr in zip(standing, reach):
-        r0, r1 = max(int((py - rr - y0) / res) - 1, 0), min(int((py + rr - y0) / res) + 2, h)
-        c0, c1 = max(int((px - rr - x0) / res) - 1, 0), min(int((px + rr - x0) / res) + 2, w)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        yc = y0 + (np.arange(r0, r1) + 0.5) * res
-        xc = x0 + (np.arange(c0, c1) + 0.5) * res
-        inside = (xc[None, :] - px) ** 2 + (yc[:, None] - py) ** 2 < rr * rr
-        free[r0:r1, c0:c1] &= ~inside
+        hit = _disc_window(world_map, free.shape, px, py, rr, pad=1)
+        if hit is not None:
+            free[hit[0]] &= ~hit[1]
     return free
 
 
@@ -127,18 +134,12 @@ def _cut_nothing(world_map: Map, free: np.ndarray, centres: np.ndarray, reach: n
     window, and the free space keeps its connections). False as soon as one may split something."""
     from scipy import ndimage
 
-    g = world_map._grid()
-    res, (x0, y0) = g["res"], g["origin"]
-    h, w = free.shape
     for (px, py), rr in zip(centres, reach):
-        r0, r1 = max(int((py - rr - y0) / res) - 2, 0), min(int((py + rr - y0) / res) + 3, h)
-        c0, c1 = max(int((px - rr - x0) / res) - 2, 0), min(int((px + rr - x0) / res) + 3, w)
-        if r0 >= r1 or c0 >= c1:
+        hit = _disc_window(world_map, free.shape, px, py, rr, pad=2)
+        if hit is None:
             continue
-        window = free[r0:r1, c0:c1]
-        yc = y0 + (np.arange(r0, r1) + 0.5) * res
-        xc = x0 + (np.arange(c0, c1) + 0.5) * res
-        inside = (xc[None, :] - px) ** 2 + (yc[:, None] - py) ** 2 < rr * rr
+        where, inside = hit
+        window = free[where]
         if not (window & inside).any():
             continue
         before, _ = ndimage.label(window)
@@ -146,5 +147,5 @@ def _cut_nothing(world_map: Map, free: np.ndarray, centres: np.ndarray, reach: n
         after, count = ndimage.label(after_mask)
         if count and len(np.unique(before[after_mask])) != count:
             return False
-        free[r0:r1, c0:c1] = after_mask
+        free[where] = after_mask
     return True

@@ -191,3 +191,32 @@ def test_learning_pedestrians_new_goals_keep_clear_of_other_goals_and_agents():
                 respawned += 1
     env.close()
     assert respawned >= 10
+
+
+def test_the_window_shortcut_agrees_with_labelling_the_whole_grid():
+    """`robot_can_reach` skips the full labelling when no disc splits its window; it must give the
+    answer the full labelling gives, on random sets of standing discs in maps of the ranges."""
+    from scipy import ndimage
+
+    from marl_evo.world import reachability
+
+    rng = np.random.default_rng(0)
+    checked = blocked = 0
+    for k, config in enumerate(sampled_configs(20, 5)):
+        scenario = build_scenario(config, k, map_pool=2)
+        world_map, robot = scenario.map, scenario.agents[0]
+        for _ in range(8):
+            pos = world_map.sample_free(rng, int(rng.integers(1, 15)), 0.3)
+            radii = rng.uniform(0.2, 0.5, len(pos))
+            keep = np.linalg.norm(pos - robot.position, axis=1) > radii + 0.6
+            keep &= np.linalg.norm(pos - robot.goal, axis=1) > radii + 0.6
+            pos, radii = pos[keep], radii[keep]
+            reach = radii + config.robot_radius + reachability.DISC_MARGIN
+            labels, _ = ndimage.label(reachability._robot_free_cells(world_map, config.robot_radius, pos, reach))
+            (sr, sc), (gr, gc) = world_map._point_cells(np.stack([robot.position, robot.goal]))
+            truth = bool(labels[sr, sc] > 0 and labels[sr, sc] == labels[gr, gc])
+            assert reachability.robot_can_reach(world_map, robot.position, robot.goal, config.robot_radius,
+                                                pos, radii) == truth
+            checked += 1
+            blocked += not truth
+    assert checked >= 150 and blocked > 0
