@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -323,7 +324,15 @@ class LidarNetwork(nn.Module):
     def output_layer(self) -> nn.Linear:
         return self.mlp.output_layer
 
+    @property
+    def feature_signature(self) -> str:
+        """What the features depend on besides the observation (equal signatures: equal features)."""
+        return (f"beams{self.layout.lidar_beams}_bins{self.lidar_bins}_range{self.lidar_range:g}_"
+                f"n{self.layout.max_neighbours}_approach{int(self.approach_features)}_"
+                f"vo{int(self.velocity_obstacle_features)}")
+
     def features(self, x: Tensor) -> Tensor:
+        """The fixed (parameter-free) features of observations [B, D]; a pure function of each row."""
         lay = self.layout
         b = x.shape[0]
         lidar = x[:, lay.lidar].reshape(b, self.lidar_bins, -1).amin(-1) / self.lidar_range
@@ -373,7 +382,13 @@ class LidarNetwork(nn.Module):
 
 
 class LidarModel(MLPModel):
-    """`LidarNetwork` as an rsl-rl model: an actor (give ``distribution_cfg``, e.g. a Gaussian) or a critic."""
+    """`LidarNetwork` as an rsl-rl model: an actor (give ``distribution_cfg``, e.g. a Gaussian) or a critic.
+
+    The network's features have no parameters, so a training loop can compute them once per sample
+    (`featurize`) and hand them over in the observation under `feature_key`
+    (`marl_evo.training.features.FeatureCache`): the model then reads them instead of computing them
+    again in every epoch's forward pass. Without that key it computes them itself, with the same result.
+    """
 
     def __init__(
         self,
@@ -408,3 +423,30 @@ class LidarModel(MLPModel):
             },
             distribution_cfg=distribution_cfg,
         )
+
+    @property
+    def feature_key(self) -> str:
+        """The observation key under which precomputed features of this model's input are read."""
+        return f"features:{'+'.join(self.obs_groups)}:{self.mlp.feature_signature}"
+
+    def featurize(self, obs: TensorDict) -> Tensor:
+        """The network's fixed features of this model's observation groups."""
+        return self.mlp.features(torch.cat([obs[group] for group in self.obs_groups], dim=-1))
+
+    def get_latent(self, obs: TensorDict, masks: Tensor | None = None, hidden_state: Any = None) -> Tensor:
+        """The features: precomputed ones when the observation carries them, else computed here."""
+        key = self.feature_key
+        if key in obs.keys():
+            return obs[key]
+        return self.featurize(obs)
+
+    def forward(self, obs: TensorDict, masks: Tensor | None = None, hidden_state: Any = None,
+                stochastic_output: bool = False) -> Tensor:
+        """`MLPModel.forward` on the features (the network's MLP only; the features are the latent)."""
+        output = self.mlp.mlp(self.get_latent(obs, masks, hidden_state))
+        if self.distribution is not None:
+            if stochastic_output:
+                self.distribution.update(output)
+                return self.distribution.sample()
+            return self.distribution.deterministic_output(output)
+        return output

@@ -33,6 +33,7 @@ from marl_evo.training.config import (
 )
 from marl_evo.training.curriculum import CurriculumTraining, training_steps
 from marl_evo.training.evaluation import final_evaluation
+from marl_evo.training.features import FeatureCache
 from marl_evo.training.progress import Progress
 
 __all__ = ["build_env", "train"]
@@ -72,6 +73,7 @@ def train(
     executor: str = "local",
     workers: int = 0,
     address: str | None = None,
+    cache_features: bool = True,
 ) -> Path:
     """Train (or resume) the run of ``config`` in ``out/NAME``; returns the run folder.
 
@@ -79,7 +81,8 @@ def train(
     overrides the config's total. With ``evaluate``, the finished run is evaluated into evaluation.json.
     ``curriculum`` (a curriculum TOML) overrides the config's ``curriculum``; ``executor``, ``workers``
     and ``address`` say where its scoring episodes run (`marl_evo.executors`; ``workers = 0``: in this
-    process), with the same results everywhere.
+    process), with the same results everywhere. ``cache_features``: compute the model's fixed features
+    once per sample (`marl_evo.training.features`); the weights are the same either way.
     """
     if isinstance(config, (str, Path)):
         name = name or Path(config).stem
@@ -113,11 +116,12 @@ def train(
     course = (CurriculumTraining(resolved, run_dir, executor=executor, workers=workers, address=address)
               if resolved.get("curriculum") else None)
     env = build_env(resolved, course.curriculum if course else None)
+    learner_env = FeatureCache.wrap(env, resolved) if cache_features else env
     Runner = runner_class()
     log_file = open(run_dir / "train.log", "a", encoding="utf-8")
     try:
         with contextlib.redirect_stdout(log_file):
-            runner = Runner(env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
+            runner = Runner(learner_env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
             runner.add_git_repo_to_log(str(Path(__file__).resolve()))
         runner.policy = policy_meta(resolved, env)
         if course is not None:
