@@ -401,6 +401,35 @@ def _reachable_all(ranges, max_range, radius, inflation, points):
     return out
 
 
+def farthest_reachable(
+    ranges: np.ndarray, points: np.ndarray, candidates: np.ndarray, radius: float | np.ndarray, max_range: float,
+    inflation: float = 1.0,
+) -> np.ndarray:
+    """int [M]: for each scan i, the last j with ``candidates[i, j]`` whose point [M, K, 2] is `reachable`
+    (-1 where none): the last True of ``candidates & reachable(...)``, checked from the far end and only
+    until one is found (the navigator wants the farthest point in sight of a plan)."""
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    m = ranges.shape[0]
+    points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(m, -1, 2))
+    candidates = np.ascontiguousarray(np.broadcast_to(np.asarray(candidates, dtype=np.bool_), points.shape[:2]))
+    radius = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), (m,)))
+    return _farthest_reachable_all(ranges, float(max_range), radius, float(inflation), points, candidates)
+
+
+@njit(cache=True)
+def _farthest_reachable_all(ranges, max_range, radius, inflation, points, candidates):
+    m, k = points.shape[0], points.shape[1]
+    out = np.full(m, -1, np.int64)
+    for i in range(m):
+        for j in range(k - 1, -1, -1):
+            px, py = points[i, j, 0], points[i, j, 1]
+            if (candidates[i, j] and np.isfinite(px) and np.isfinite(py)
+                    and _reachable(ranges[i], max_range, radius[i], radius[i] * inflation, px, py)):
+                out[i] = j
+                break
+    return out
+
+
 def gap_waypoints(
     ranges: np.ndarray, goals: np.ndarray, radius: float | np.ndarray, max_range: float, **options: float
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from marl_evo.controllers.base import Controller
-from marl_evo.planning.gap_planner import gap_waypoints, reachable
+from marl_evo.planning.gap_planner import farthest_reachable, gap_waypoints
 from marl_evo.planning.global_planner import GlobalPlanner
 from marl_evo.planning.standing import StandingTracker
 from marl_evo.sensors.ga3c import ga3c_observation
@@ -203,14 +203,27 @@ class WaypointNavigator(Controller):
         segment = np.cumprod(dist <= self.planner.lookahead, axis=1).astype(bool)
         # plan points keep radius + margin from the walls: a straight run to one needs only a little
         # more than the radius; points underfoot would stall the wrapped controller
-        ok = segment & (dist >= self.min_advance) & reachable(ranges, local, radius, self.lidar_range, self.sight_inflation)
-        last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+        last = farthest_reachable(ranges, local, segment & (dist >= self.min_advance), radius, self.lidar_range,
+                                  self.sight_inflation)
         pick = local[np.arange(len(local)), last]
-        return np.where(ok.any(axis=1)[:, None], pick, plan_goal_local)
+        return np.where((last >= 0)[:, None], pick, plan_goal_local)
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         if not mask.any():
             return np.zeros(state.pos.shape)
+        view, inner_obs, extra = self.inner_inputs(state, mask)
+        return self.inner.act(view, mask, inner_obs, **extra)
+
+    def inner_observation(self, state: WorldState, mask: np.ndarray) -> np.ndarray | None:
+        """The wrapped controller's observations [M, D] of the agents in ``mask`` (their goals the
+        waypoints), exactly as `act` hands them over; it advances the plans and the standing tracker
+        as `act` does (call once per step). Training shows a policy its goal this way
+        (`marl_evo.vec_env.CrowdVecEnv`, ``goal = "waypoint"``)."""
+        return self.inner_inputs(state, mask)[1]
+
+    def inner_inputs(self, state: WorldState, mask: np.ndarray) -> tuple[WorldState, np.ndarray | None, dict[str, Any]]:
+        """(the world as the wrapped controller sees it, its observations of the masked agents or None,
+        the extra keyword arguments of its ``act``) for this step."""
         waypoints, ranges = self._waypoints(state, mask)
         goal = state.goal.copy()
         goal[mask] = waypoints
@@ -232,7 +245,7 @@ class WaypointNavigator(Controller):
             extra["cost_to_go"] = self.plan_cost(mask, waypoints)
         if self._takes_standing and self._standing is not None:
             extra["standing"] = self._standing
-        return self.inner.act(view, mask, inner_obs, **extra)
+        return view, inner_obs, extra
 
     def plan_cost(self, mask: np.ndarray, waypoints: np.ndarray) -> PlanCost:
         """The cost-to-go of the masked agents' global plans (see `PlanCost`)."""

@@ -42,11 +42,17 @@ class StandingTracker:
     def update(self, state: WorldState) -> np.ndarray:
         """[E, N] bool: the present agents that have stood still for ``still_time`` (call once per step)."""
         e, n = state.pos.shape[:2]
-        if self._anchor is None or self._anchor.shape[:2] != (e, n):
+        step = state.step_count.astype(np.int64)
+        if self._anchor is None or self._anchor.shape[0] != e or self._anchor.shape[1] > n:
             self._anchor = state.pos.copy()
             self._since = np.repeat(state.step_count[:, None], n, axis=1).astype(np.int64)
             self._seen = np.full(e, -1, np.int64)
-        step = state.step_count.astype(np.int64)
+        elif self._anchor.shape[1] < n:
+            # the batch grew agent columns (a slot started an episode with more agents): the others'
+            # still-times go on; the new columns start now
+            old = self._anchor.shape[1]
+            self._anchor = np.concatenate([self._anchor, state.pos[:, old:]], axis=1)
+            self._since = np.concatenate([self._since, np.repeat(step[:, None], n - old, axis=1)], axis=1)
         fresh = (self._seen < 0) | (step < self._seen)  # a new episode in the slot
         self._anchor[fresh] = state.pos[fresh]
         self._since[fresh] = step[fresh, None]
