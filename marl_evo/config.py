@@ -143,6 +143,7 @@ _ENV_BOUNDS: dict[str, _Bound] = {
     "random_walk_range": _Bound(0.0, 50.0, low_open=True),
     "start_clearance": _Bound(0.0, 5.0),
     "sensing_noise": _Bound(0.0, 10.0),
+    "hidden_pedestrians": _Bound(0, 64, integer=True),
 }
 
 
@@ -210,6 +211,9 @@ class EnvConfig:
     velocity_estimate: str = "exact"
     """Other agents' velocities as a policy sees them: "exact", "difference" (of the noisy positions) or
     "kalman" (a constant-velocity Kalman filter per agent over the noisy positions)."""
+    hidden_pedestrians: int = 0
+    """Scripted walkers (of ``pedestrian_number``) that start hidden against a wall beside the robot's
+    route and step out across it (`marl_evo.world.stepping_out`); 0: none."""
     reward: PerfScoreConfig = field(default_factory=PerfScoreConfig)
 
     def __post_init__(self) -> None:
@@ -242,6 +246,11 @@ class EnvConfig:
             raise ValueError(
                 f"EnvConfig.pedestrian_radius_min = {self.pedestrian_radius_min} exceeds "
                 f"pedestrian_radius_max = {self.pedestrian_radius_max}"
+            )
+        if self.hidden_pedestrians > self.pedestrian_number:
+            raise ValueError(
+                f"EnvConfig.hidden_pedestrians = {self.hidden_pedestrians} exceeds "
+                f"pedestrian_number = {self.pedestrian_number}: expected 0..{self.pedestrian_number}"
             )
         if self.goal_distance_min >= self.goal_distance_max:
             raise ValueError(

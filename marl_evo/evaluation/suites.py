@@ -8,7 +8,8 @@ starts (``start``):
   config), one map and path per cell, each run with its own episode seed;
 * ``"config"``: every run draws its episode from its seed, as any evaluation does;
 * ``"fixed"``: ``goals`` fixed start-goal pairs per map (drawn once from the suite seed), each run
-  with its own pedestrians; pedestrians that would start on the robot's fixed start are left out.
+  with its own pedestrians; pedestrians that would start on the robot's fixed start are left out, and
+  the config's hidden walkers (`EnvConfig.hidden_pedestrians`) are drawn for the fixed route.
 
 Where a path cannot be walked in the suite's time limit at the robot's speed, the limit becomes
 ``time_factor`` x path length / speed (reported per cell). Collisions are events (entering contact with
@@ -34,6 +35,7 @@ from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal
 from marl_evo.world.state import ROBOT
+from marl_evo.world.stepping_out import hidden_stream, hide_walkers
 
 __all__ = ["SUITE_NAMES", "Suite", "SuiteCell", "load_suite", "run_suite", "suite_path"]
 
@@ -141,9 +143,14 @@ def _limit(suite: Suite, config: EnvConfig, length: float) -> EnvConfig:
 
 
 def _with_robot(scenario: Scenario, start: np.ndarray, goal: np.ndarray) -> tuple[Scenario, int]:
+    """The scenario with the robot moved to ``start`` and ``goal`` (its hidden walkers, drawn for that
+    route) and without the pedestrians that would start on it; how many were left out."""
     robot = dataclasses.replace(scenario.agents[ROBOT], position=np.asarray(start, float), goal=np.asarray(goal, float))
+    pedestrians = list(scenario.agents[1:])
+    if scenario.config.hidden_pedestrians:
+        pedestrians = hide_walkers(scenario.map, scenario.config, robot, pedestrians, hidden_stream(scenario.seed))
     gap = scenario.config.start_clearance
-    keep = [a for a in scenario.agents[1:]
+    keep = [a for a in pedestrians
             if np.hypot(*(a.position - robot.position)) >= a.radius + robot.radius + gap]
     return dataclasses.replace(scenario, agents=(robot, *keep)), len(scenario.agents) - 1 - len(keep)
 
@@ -170,7 +177,7 @@ def _tasks(suite: Suite, runs: int, cells: Sequence[SuiteCell]) -> list[_Task]:
             config = _limit(suite, base, length)
             built, dropped = [], 0
             for s in seeds:
-                scenario, gone = _with_robot(build_scenario(config, s, map_index=0), a, b)
+                scenario, gone = _with_robot(build_scenario(config, s, map_index=0, hide=False), a, b)
                 built.append(scenario)
                 dropped += gone
             tasks.append(_Task(cell, k, config, tuple(built), float(length), dropped))

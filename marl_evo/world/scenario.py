@@ -33,6 +33,7 @@ from marl_evo.world.placement import (
 )
 from marl_evo.world.reachability import DISC_MARGIN, robot_can_reach, robot_path
 from marl_evo.world.state import MAX_WAYPOINTS
+from marl_evo.world.stepping_out import hidden_stream, hide_walkers
 
 
 
@@ -145,12 +146,16 @@ def build_scenario(
     pedestrian_controller: str | None = None,
     map_pool: int | None = None,
     map_index: int | None = None,
+    hide: bool = True,
 ) -> Scenario:
     """Draw an episode. ``pedestrian_controller`` overrides the config's scripted mix for every pedestrian
     (e.g. "policy", "static"); such pedestrians get goals of their own drawn like the robot's.
 
     Agents start ``config.start_clearance`` apart and goal-driven agents' goals keep the same gap
-    (`marl_evo.world.placement`). When some agents stand still, those that would close the robot's way
+    (`marl_evo.world.placement`). With ``config.hidden_pedestrians`` (and no override), the last such
+    scripted walkers start hidden against a wall and step out across the robot's route
+    (`marl_evo.world.stepping_out`; ``hide`` False leaves that to a caller that moves the robot
+    first). When some agents stand still, those that would close the robot's way
     to its goal are moved (`marl_evo.world.reachability`), so that every episode can be solved."""
     gens = episode_generators(seed)
     world_map, map_index = _map_from(config, gens, map_pool, map_index)
@@ -174,6 +179,8 @@ def build_scenario(
         except PlacementError:  # a crowded room: the next draw of the same stream starts elsewhere
             if attempt == CROWD_DRAWS - 1:
                 raise
+    if hide and config.hidden_pedestrians and pedestrian_controller is None:
+        pedestrians = hide_walkers(world_map, config, robot, pedestrians, hidden_stream(seed))
     if any(a.stands for a in pedestrians):
         pedestrians = _clear_the_way(world_map, config, robot, pedestrians, rng)
     return Scenario(config, seed, world_map, (robot, *pedestrians), episode_key(seed), map_index)
