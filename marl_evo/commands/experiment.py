@@ -2,7 +2,8 @@
 
 Writes OUT/NAME.json (every cell, every run), OUT/NAME.md (our table with the paper's figures beside
 it), OUT/NAME.png (ours beside the paper's) and OUT/NAME-examples.png (one run per cell: walls, the
-robot's path, its waypoints, the pedestrians' trails).
+robot's path, its waypoints, the pedestrians' trails); with ``--gif`` also OUT/NAME-ROW-CELL.gif, an
+animation of that run per cell (marl_evo.render.episode).
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
     import numpy as np
 
     from marl_evo.evaluation.report import save_figure
+    from marl_evo.render.episode import draw_waypoints
 
     rows = result["rows"]
     cols = min(5, len(rows))
@@ -126,9 +128,7 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
             trails = np.array([o[:k] for o in ex["others"]])
             for j in range(k):
                 ax.plot(trails[:, j, 0], trails[:, j, 1], "-", color="tab:red", lw=0.5, alpha=0.6)
-        if ex["waypoints"]:
-            wp = np.array(ex["waypoints"])
-            ax.plot(wp[:, 0], wp[:, 1], ".", color="tab:orange", ms=2, label="waypoints")
+        draw_waypoints(ax, ex["waypoints"])
         ax.plot(ex["robot"][:, 0], ex["robot"][:, 1], "-", color="tab:blue", lw=1.2, label="robot")
         ax.plot(*ex["start"], "bo", ms=4)
         ax.plot(*ex["goal"], "g*", ms=9)
@@ -139,6 +139,27 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
     fig.suptitle(f"{result['suite']} suite, {_label(spec)}: run 1 of each cell", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+GIF_FRAMES = 150
+"""Most frames of an example GIF (longer runs keep every k-th step)."""
+
+
+def write_gifs(result: dict[str, Any], out: Path, spec: str) -> list[Path]:
+    """An animated GIF of run 1 of each cell (and goal) of ``spec``, recorded by `run_suite` with
+    ``gif_spec = spec``: OUT/NAME-ROW-CELL.gif, with the waypoints and the global plan where it has them."""
+    import math
+    import re
+
+    paths = []
+    for i, r in enumerate(result["rows"]):
+        recorder = r["policies"][spec]["example"]["recorder"]
+        goal = f"-g{r['goal'] + 1}" if result["start"] == "fixed" else ""
+        slug = re.sub(r"[^a-z0-9]+", "-", r["cell"].lower()).strip("-")
+        path = out / f"{result['suite']}-{i + 1:02d}-{slug}{goal}.gif"
+        every = math.ceil(len(recorder.frames) / GIF_FRAMES)
+        paths.append(recorder.save_gif(path, fps=5, every=every))
+    return paths
 
 
 def _plain(result: dict[str, Any]) -> dict[str, Any]:
@@ -159,16 +180,19 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     specs = split_specs(args.policies) or list(DEFAULT_POLICIES)
     out = Path(args.out)
     t0 = time.perf_counter()
+    shown = next((s for s in specs if s.startswith("wp+")), specs[0])
     result = run_suite(suite, specs, quick=args.quick, num_envs=args.num_envs,
-                       progress=None if args.no_progress else print)
+                       progress=None if args.no_progress else print, gif_spec=shown if args.gif else None)
     result["wall_time_s"] = round(time.perf_counter() - t0, 1)
     markdown = to_markdown(result)
     paths = write_report_files(out, suite.name, json.dumps(_plain(result), indent=1), markdown,
                                lambda p: plot(result, p))
     examples = out / f"{suite.name}-examples.png"
-    plot_examples(result, examples, next((s for s in specs if s.startswith("wp+")), specs[0]))
+    plot_examples(result, examples, shown)
+    gifs = write_gifs(result, out, shown) if args.gif else []
     print(markdown)
-    print(f"{result['wall_time_s']:.1f} s; wrote {paths['json']}, {paths['markdown']}, {paths['png']}, {examples}")
+    print(f"{result['wall_time_s']:.1f} s; wrote {paths['json']}, {paths['markdown']}, {paths['png']}, {examples}"
+          + (f" and {len(gifs)} GIF{'s' if len(gifs) != 1 else ''} ({gifs[0].name}, ...)" if gifs else ""))
     return 0
 
 
@@ -189,5 +213,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--num-envs", type=int, default=16, help="runs simulated side by side (default: 16)")
     p.add_argument("--threads", type=int, default=1, help="torch and numba threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="print only the final table")
+    p.add_argument("--gif", action="store_true",
+                   help="also an animated GIF of run 1 of each cell (OUT/NAME-ROW-CELL.gif) of the example "
+                   "policy (the first wp+ spec, else the first): agents, lidar, waypoints and global plan")
     p.set_defaults(func=cmd_experiment)
     return p

@@ -185,9 +185,11 @@ def _tasks(suite: Suite, runs: int, cells: Sequence[SuiteCell]) -> list[_Task]:
 
 
 def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], num_envs: int,
-         record: int | None = None) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
+         record: int | None = None, gif_size: int | None = None) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
     """Run the scenarios (batched ``num_envs`` at a time); per-run outcomes, and the trajectory of run
-    ``record`` (robot and pedestrian positions, the navigator's waypoints where it has them)."""
+    ``record`` (robot and pedestrian positions, the navigator's waypoints where it has them), with
+    ``gif_size`` also an `EpisodeRecorder` of it (frames of that many pixels, waypoints and global plan
+    included) under ``"recorder"``."""
     ctrl = policy.as_controller()
     e = min(num_envs, len(scenarios))
     sim = CrowdSimulation(config, e, controllers={policy.controller_key: ctrl}, robot_controller=policy.controller_key)
@@ -207,8 +209,20 @@ def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], 
         wp = getattr(ctrl, "waypoints", None)
         trace["waypoints"].append(None if wp is None else wp[env, ROBOT].copy())
 
+    recorder = None
     if trace is not None and record < e:
         log(int(np.flatnonzero(slot == record)[0]))
+        if gif_size is not None:
+            from marl_evo.render.episode import EpisodeRecorder
+
+            recorder = EpisodeRecorder(sim, env=int(np.flatnonzero(slot == record)[0]), size=gif_size)
+
+    def frame(env: int) -> None:
+        wp = getattr(ctrl, "waypoints", None)
+        planner = getattr(ctrl, "planner", None)
+        recorder.record(waypoint=None if wp is None else wp[env, ROBOT],
+                        plan=None if planner is None else planner.plan_of(env, ROBOT))
+
     while running.any():
         result = sim.step()
         near = result.dynamic_clearance[:, ROBOT] <= NEAR_DISTANCE
@@ -218,6 +232,8 @@ def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], 
         near_before = near
         if trace is not None and (slot == record).any() and running[slot == record].all():
             log(int(np.flatnonzero(slot == record)[0]))
+            if recorder is not None and recorder.env == int(np.flatnonzero(slot == record)[0]):
+                frame(recorder.env)
         finished = np.flatnonzero(result.done[:, ROBOT] & running)
         for env in finished:
             item = int(slot[env])
@@ -242,7 +258,7 @@ def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], 
         s = scenarios[record]
         example = {"walls": s.map.walls.copy(), "start": s.agents[ROBOT].position, "goal": s.agents[ROBOT].goal,
                    "robot": np.array(trace["robot"]), "others": trace["others"],
-                   "waypoints": [w for w in trace["waypoints"] if w is not None]}
+                   "waypoints": [w for w in trace["waypoints"] if w is not None], "recorder": recorder}
     return [out[i] for i in range(len(scenarios))], example
 
 
@@ -263,10 +279,11 @@ def _summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 def run_suite(
     suite: Suite, policies: Sequence[str], *, quick: bool = False, num_envs: int = 16,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str], None] | None = None, gif_spec: str | None = None, gif_size: int = 360,
 ) -> dict[str, Any]:
     """Every policy spec on every cell (and goal) of the suite: per-cell summaries, per-run outcomes and
-    one example run per cell for each policy. ``quick``: 2 runs of the first cell only (a smoke run)."""
+    one example run per cell for each policy. ``quick``: 2 runs of the first cell only (a smoke run).
+    ``gif_spec``: that policy's example runs also keep an `EpisodeRecorder` (``example["recorder"]``)."""
     runs = 2 if quick else suite.runs
     cells = suite.cells[:1] if quick else suite.cells
     specs = list(policies)
@@ -279,7 +296,8 @@ def run_suite(
         row = {"cell": task.cell.name, "goal": task.goal, "time_limit": task.config.time_limit,
                "path_length": task.path_length, "pedestrians_left_out": task.dropped, "policies": {}}
         for spec in specs:
-            outcomes, example = _run(loaded[spec], task.config, task.scenarios, num_envs, record=0)
+            outcomes, example = _run(loaded[spec], task.config, task.scenarios, num_envs, record=0,
+                                     gif_size=gif_size if spec == gif_spec else None)
             row["policies"][spec] = {"summary": _summary(outcomes), "runs": outcomes, "example": example}
             if progress is not None:
                 s = row["policies"][spec]["summary"]

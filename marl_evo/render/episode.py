@@ -1,7 +1,7 @@
 """Episode pictures: record states of one environment as plain data, then draw or replay them.
 
 The recorder copies what it needs from the simulation after every step (agents, headings, the robot's
-lidar, goal and trail), so frames can be drawn later, an animation written, or a run replayed without
+lidar, goal and trail, and a navigator's waypoint and global plan where the caller passes them), so frames can be drawn later, an animation written, or a run replayed without
 the simulation. matplotlib is imported only when something is drawn.
 """
 
@@ -27,6 +27,8 @@ class FrameData:
     goal: np.ndarray  # [2] the robot's goal
     lidar: np.ndarray  # [B] the robot's ranges
     lidar_range: float
+    waypoint: np.ndarray | None = None  # [2] the navigator's waypoint for the robot, where it has one
+    plan: np.ndarray | None = None  # [P, 2] the robot's global plan, where it has one
 
 
 class EpisodeRecorder:
@@ -42,7 +44,9 @@ class EpisodeRecorder:
         self._window = None
         self.record()
 
-    def record(self) -> None:
+    def record(self, waypoint: np.ndarray | None = None, plan: np.ndarray | None = None) -> None:
+        """Copy the environment's state now (with the navigator's ``waypoint`` and global ``plan`` of the
+        robot, where it has them, to be drawn too)."""
         s = self.sim.state
         e = self.env
         mask = np.zeros(s.present.shape, bool)
@@ -58,6 +62,8 @@ class EpisodeRecorder:
                 goal=s.goal[e, ROBOT].copy(),
                 lidar=lidar.astype(np.float64),
                 lidar_range=self.sim.lidar_range,
+                waypoint=None if waypoint is None else np.array(waypoint, dtype=np.float64),
+                plan=None if plan is None else np.array(plan, dtype=np.float64),
             )
         )
 
@@ -80,11 +86,14 @@ class EpisodeRecorder:
             self._window.set_data(frame)
         plt.pause(0.001)
 
-    def save_gif(self, path: str | Path, fps: int = 5) -> Path:
-        """All recorded frames as an animated GIF."""
+    def save_gif(self, path: str | Path, fps: int = 5, every: int = 1) -> Path:
+        """The recorded frames as an animated GIF: every ``every``-th one and the last (long runs)."""
         from PIL import Image
 
-        images = [Image.fromarray(draw_frame(self.map, self.frames[: k + 1], self.size)) for k in range(len(self.frames))]
+        keep = list(range(0, len(self.frames), max(1, int(every))))
+        if keep[-1] != len(self.frames) - 1:
+            keep.append(len(self.frames) - 1)
+        images = [Image.fromarray(draw_frame(self.map, self.frames[: k + 1], self.size)) for k in keep]
         path = Path(path)
         images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
         return path
@@ -110,6 +119,11 @@ def draw_frame(world_map, history: list[FrameData], size: int = 480) -> np.ndarr
     angles = f.heading[ROBOT] + 2 * np.pi * np.arange(len(f.lidar)) / max(len(f.lidar), 1)
     hits = robot + f.lidar[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
     ax.scatter(hits[:, 0], hits[:, 1], s=1.5, c="tab:red", alpha=0.6, linewidths=0, zorder=4)
+    if f.plan is not None:
+        ax.plot(f.plan[:, 0], f.plan[:, 1], "--", color="tab:green", lw=1.0, alpha=0.8, zorder=4)
+    draw_waypoints(ax, [h.waypoint for h in history if h.waypoint is not None])
+    if f.waypoint is not None:
+        ax.plot(*f.waypoint, marker="x", ms=8, mew=2, color="tab:orange", zorder=8)
     trail = np.array([h.pos[ROBOT] for h in history])
     ax.plot(trail[:, 0], trail[:, 1], "-", color="tab:blue", lw=1.2, alpha=0.7, zorder=5)
     ax.plot(*f.goal, marker="*", ms=14, color="gold", mec="black", zorder=5)
@@ -123,3 +137,12 @@ def draw_frame(world_map, history: list[FrameData], size: int = 480) -> np.ndarr
     canvas.draw()
     image = np.asarray(canvas.buffer_rgba())[..., :3]
     return np.ascontiguousarray(image)
+
+
+def draw_waypoints(ax, waypoints) -> None:
+    """The navigator's waypoints of a run [K, 2] as small orange dots (nothing when there are none); the
+    episode frames and the suites' example-run figure both draw them so."""
+    if len(waypoints) == 0:
+        return
+    wp = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
+    ax.plot(wp[:, 0], wp[:, 1], ".", color="tab:orange", ms=2, label="waypoints", zorder=4)
