@@ -35,6 +35,14 @@ its terms, success, collisions, length). The slots' configs and proposal sources
 when it starts (the curriculum may change between the episode that ends and the next), so scenarios
 cannot be drawn ahead honestly. A curriculum that has not had its first ``update`` yet cannot
 propose: the environment then starts no episode (observations are zeros) until `reset` is called.
+
+With ``goal = "waypoint"`` the learning agents see the hierarchical navigator's current waypoint in
+their observation's goal slots instead of their goal: a `WaypointNavigator` (the one that ``wp+SPEC``
+builds at evaluation, with the observation kind and sensors of this batch) plans on every episode's map,
+replans as it does at evaluation and builds the observations, every step for every environment.
+Rewards, episode ends, the logged episodes and the curriculum's outcomes stay those of the real goal. A
+policy trained so is evaluated as ``wp+RUN_DIR`` or ``wp+policies/NAME.pt``: it is then shown the same
+waypoints. The default ``goal = "goal"`` changes nothing.
 """
 
 from __future__ import annotations
@@ -56,7 +64,7 @@ from marl_evo.world.prefetch import ScenarioPrefetcher
 from marl_evo.world.scenario import build_scenario
 from marl_evo.world.state import ROBOT
 
-__all__ = ["LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
+__all__ = ["GOAL_KINDS", "LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
 
 TRAINING_SEED_BASE = 2**31
 """Training episode seeds lie in [2**31, 2**62): evaluation seeds below 2**31 are never trained on."""
@@ -66,6 +74,9 @@ SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
 PLACEMENT_TRIES = 20
 """Seeds tried for a curriculum's config whose agents cannot be placed apart before the error is raised."""
+GOAL_KINDS = ("goal", "waypoint")
+"""What the learning agents' observations hold as their goal: the goal itself, or the hierarchical
+navigator's waypoint (as ``wp+SPEC`` shows a policy at evaluation)."""
 
 LOG_KEYS = (
     "Episode/success",
@@ -85,6 +96,9 @@ _STATE_KEYS = frozenset(
 )
 _CURRICULUM_KEYS = frozenset(("configs", "sources"))
 """Extra state keys with a curriculum: each slot's config (``EnvConfig.to_dict``) and proposal source."""
+_NAVIGATOR_KEYS = frozenset(("navigator", "observation"))
+"""Extra state keys with ``goal = "waypoint"``: the navigator's plans and trackers, and the observation
+they gave (observing again would advance them)."""
 
 
 def _checked(saved: Any, current: dict[str, np.ndarray], num_envs: int | None, prefix: str) -> dict[str, np.ndarray]:
@@ -125,6 +139,8 @@ class CrowdVecEnv(VecEnv):
             docstring); ``config`` then gives the batch's fixed parameters (sensors, time limit) and
             the configs until the first `reset`. Not with ``learn_pedestrians`` (the number of
             learning agents would change with the pedestrian number).
+        goal: "goal" (the default) or "waypoint": the learning agents' observations hold the
+            hierarchical navigator's waypoint as their goal (module docstring).
     """
 
     def __init__(
@@ -140,7 +156,10 @@ class CrowdVecEnv(VecEnv):
         device: str = "cpu",
         prefetch: bool = False,
         curriculum: Any = None,
+        goal: str = "goal",
     ) -> None:
+        if goal not in GOAL_KINDS:
+            raise ValueError(f"goal = {goal!r}: expected one of {GOAL_KINDS}")
         if observation not in OBSERVATION_KINDS:
             raise ValueError(f"observation = {observation!r}: expected one of {OBSERVATION_KINDS}")
         if actions not in ACTION_KINDS:
@@ -186,6 +205,11 @@ class CrowdVecEnv(VecEnv):
         }
         if curriculum is not None:
             self.cfg["curriculum"] = str(curriculum.name)
+        self.goal = goal
+        self.navigator = self._waypoint_navigator() if goal == "waypoint" else None
+        """The `WaypointNavigator` whose waypoints the observations hold (None with ``goal = "goal"``)."""
+        if self.navigator is not None:  # only then: the settings of default runs stay as they were
+            self.cfg["goal"] = goal
         self._env_index = np.repeat(np.arange(e), self.agents_per_env)
         self._agent_index = np.tile(np.arange(self.agents_per_env), e)
         self._seed_rng = np.random.default_rng(self.seed)
@@ -230,8 +254,27 @@ class CrowdVecEnv(VecEnv):
         seeds, self._upcoming = self._upcoming[:n], self._upcoming[n:]
         return seeds
 
+    def _waypoint_navigator(self) -> Any:
+        """The navigator ``wp+SPEC`` wraps a policy of this observation kind in at evaluation
+        (`marl_evo.policies.registry.NavigatorPolicy`), with the batch's sensors. Its wrapped controller
+        only names the observation kind: the learner acts, through `step`."""
+        from marl_evo.controllers.policy import PolicyController
+        from marl_evo.planning.navigator import WaypointNavigator
+
+        def learner_acts(obs: np.ndarray) -> np.ndarray:
+            raise RuntimeError("CrowdVecEnv's navigator builds observations only; the learner acts")
+
+        return WaypointNavigator(
+            PolicyController(learner_acts, self.observation), lidar_beams=self.sim.lidar_beams,
+            lidar_range=self.sim.lidar_range, max_neighbours=self.sim.max_neighbours,
+        )
+
     def _observe(self) -> TensorDict:
-        obs = self.sim.observe(self._learner_mask(), self.observation)
+        mask = self._learner_mask()
+        if self.navigator is not None:
+            obs = self.navigator.inner_observation(self.sim.state, mask)
+        else:
+            obs = self.sim.observe(mask, self.observation)
         t = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).to(self.device)
         self._obs = TensorDict({"policy": t, "critic": t}, batch_size=[self.num_envs], device=self.device)
         return self._obs
@@ -245,6 +288,8 @@ class CrowdVecEnv(VecEnv):
             if self._prefetcher is not None:
                 scenarios = [self._prefetcher.take(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
         self.sim.reset(seeds, envs, scenarios=scenarios)
+        if self.navigator is not None:
+            self.navigator.reset(self.sim.state, envs)
         self.episode_seeds[envs] = seeds
         self._respawns[envs] = 0
         for acc in self._acc.values():
@@ -403,13 +448,17 @@ class CrowdVecEnv(VecEnv):
         if self.curriculum is not None:
             state["configs"] = [c.to_dict() for c in sim.configs]
             state["sources"] = list(self._sources)
+        if self.navigator is not None:
+            state["navigator"] = self.navigator.state_dict()
+            state["observation"] = self._obs["policy"].cpu().numpy().copy()
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore `get_state` (of an environment built with the same arguments). A state of another
         layout (missing or unknown keys, arrays of another dtype or number of environments) is refused
         with a ValueError naming the key, before anything changes but the episodes' scenarios."""
-        keys = _STATE_KEYS | (_CURRICULUM_KEYS if self.curriculum is not None else frozenset())
+        keys = (_STATE_KEYS | (_CURRICULUM_KEYS if self.curriculum is not None else frozenset())
+                | (_NAVIGATOR_KEYS if self.navigator is not None else frozenset()))
         if not isinstance(state, dict) or set(state) != keys:
             got = sorted(state) if isinstance(state, dict) else type(state).__name__
             raise ValueError(f"environment state has keys {got}; expected {sorted(keys)}")
@@ -425,6 +474,18 @@ class CrowdVecEnv(VecEnv):
         rest = _checked({k: state[k] for k in ("episode_length_buf", "upcoming_seeds")},
                         {"episode_length_buf": self.episode_length_buf.cpu().numpy(),
                          "upcoming_seeds": np.zeros(0, np.int64)}, None, "")
+        navigator = observation = None
+        if self.navigator is not None:
+            navigator = self._waypoint_navigator()
+            try:
+                navigator.load_state_dict(state["navigator"])
+            except ValueError as exc:
+                raise ValueError(f"environment state: navigator: {exc}") from None
+            observation = _checked({"observation": state["observation"]},
+                                   {"observation": np.zeros((0, self.num_obs), np.float32)}, None, "")["observation"]
+            if observation.shape != (self.num_envs, self.num_obs):
+                raise ValueError(f"environment state: observation has shape {observation.shape}; expected "
+                                 f"({self.num_envs}, {self.num_obs})")
         try:
             self._seed_rng.bit_generator.state = state["seed_rng"]
         except (TypeError, ValueError, KeyError) as exc:
@@ -450,7 +511,12 @@ class CrowdVecEnv(VecEnv):
         self._upcoming = [int(x) for x in rest["upcoming_seeds"]]
         if self._prefetcher is not None and self._upcoming:
             self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
-        self._observe()
+        if navigator is not None:
+            self.navigator = navigator
+            t = torch.from_numpy(observation).to(self.device)
+            self._obs = TensorDict({"policy": t, "critic": t}, batch_size=[self.num_envs], device=self.device)
+        else:
+            self._observe()
 
     def _checked_slots(self, configs: Any, sources: Any) -> tuple[list[EnvConfig], list[int | None]]:
         """The saved slot configs and sources, checked (one per environment, valid configs)."""

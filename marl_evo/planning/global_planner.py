@@ -306,6 +306,55 @@ class GlobalPlanner:
         pick = np.maximum(first_out - 1, nearest)
         return pts[np.arange(len(plans)), pick]
 
+    _STATE_KEYS = ("agents", "keys", "goals", "progress", "found", "sizes", "points", "avoid_sizes", "avoid", "replans")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The plans (and their progress) as plain arrays, so that a run can go on exactly after a restore."""
+        items = sorted(self.plans.items())
+        plans = [p for _, p in items]
+        return {
+            "agents": np.array([k for k, _ in items], np.int64).reshape(-1, 2),
+            "keys": np.array([p.key for p in plans], np.uint64),
+            "goals": np.array([p.goal for p in plans], np.float64).reshape(-1, 2),
+            "progress": np.array([p.progress for p in plans], np.int64),
+            "found": np.array([p.found for p in plans], bool),
+            "sizes": np.array([len(p.points) for p in plans], np.int64),
+            "points": np.concatenate([p.points for p in plans]) if plans else np.zeros((0, 2)),
+            "avoid_sizes": np.array([len(p.avoid) for p in plans], np.int64),
+            "avoid": np.concatenate([np.asarray(p.avoid, np.int64) for p in plans]) if plans else np.zeros(0, np.int64),
+            "replans": np.array(self.replans, np.int64),
+        }
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore `state_dict`; a ValueError names what does not fit (nothing changes then)."""
+        if not isinstance(state, dict) or set(state) != set(self._STATE_KEYS):
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"planner state has keys {got}; expected {sorted(self._STATE_KEYS)}")
+        try:
+            agents = np.asarray(state["agents"], np.int64).reshape(-1, 2)
+            p = len(agents)
+            keys = np.asarray(state["keys"], np.uint64).reshape(p)
+            goals = np.asarray(state["goals"], np.float64).reshape(p, 2)
+            progress = np.asarray(state["progress"], np.int64).reshape(p)
+            found = np.asarray(state["found"], bool).reshape(p)
+            sizes = np.asarray(state["sizes"], np.int64).reshape(p)
+            points = np.asarray(state["points"], np.float64).reshape(int(sizes.sum()), 2)
+            avoid_sizes = np.asarray(state["avoid_sizes"], np.int64).reshape(p)
+            avoid = np.asarray(state["avoid"], np.int64).reshape(int(avoid_sizes.sum()))
+            replans = int(state["replans"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"planner state: the plan arrays do not fit together: {exc}") from None
+        point_ends, avoid_ends = np.cumsum(sizes), np.cumsum(avoid_sizes)
+        plans = {}
+        for i, (e, n) in enumerate(agents.tolist()):
+            plans[(e, n)] = _Plan(
+                int(keys[i]), (float(goals[i, 0]), float(goals[i, 1])),
+                points[point_ends[i] - sizes[i] : point_ends[i]].copy(), int(progress[i]), bool(found[i]),
+                avoid[avoid_ends[i] - avoid_sizes[i] : avoid_ends[i]].copy(),
+            )
+        self.plans = plans
+        self.replans = replans
+
     def plan_of(self, env: int, agent: int) -> np.ndarray | None:
         """The current resampled plan [Q, 2] of an agent (None if it has none)."""
         plan = self.plans.get((int(env), int(agent)))

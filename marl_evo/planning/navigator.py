@@ -132,6 +132,32 @@ class WaypointNavigator(Controller):
             self.plan_goals[envs] = np.nan
         self.inner.reset(state, envs)
 
+    def state_dict(self) -> dict[str, Any]:
+        """The plans, the standing tracker and the last waypoints as plain data (exact resume; the wrapped
+        controller's own state is not included)."""
+        none = np.zeros((0, 0, 2))
+        return {
+            "planner": self.planner.state_dict(),
+            "standing": self.standing.state_dict(),
+            "waypoints": none if self.waypoints is None else self.waypoints.copy(),
+            "plan_goals": none if self.plan_goals is None else self.plan_goals.copy(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore `state_dict`; a ValueError names what does not fit."""
+        keys = {"planner", "standing", "waypoints", "plan_goals"}
+        if not isinstance(state, dict) or set(state) != keys:
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"navigator state has keys {got}; expected {sorted(keys)}")
+        waypoints, plan_goals = (np.asarray(state[k], np.float64) for k in ("waypoints", "plan_goals"))
+        if waypoints.shape != plan_goals.shape or waypoints.ndim != 3 or waypoints.shape[2] != 2:
+            raise ValueError(f"navigator state: waypoints {waypoints.shape} and plan_goals {plan_goals.shape} "
+                             "must both be [E, N, 2]")
+        self.planner.load_state_dict(state["planner"])
+        self.standing.load_state_dict(state["standing"])
+        self.waypoints = None if waypoints.size == 0 else waypoints.copy()
+        self.plan_goals = None if plan_goals.size == 0 else plan_goals.copy()
+
     def _remember(self, state: WorldState, mask: np.ndarray, waypoints: np.ndarray, plan_goals: np.ndarray) -> None:
         if self.waypoints is None or self.waypoints.shape[:2] != state.pos.shape[:2]:
             self.waypoints = np.full(state.pos.shape, np.nan)

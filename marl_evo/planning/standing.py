@@ -39,6 +39,27 @@ class StandingTracker:
         if self._seen is not None:
             self._seen[np.asarray(envs, dtype=np.int64)] = -1
 
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Anchors, since-steps and last-seen steps as plain arrays (empty before the first update)."""
+        if self._anchor is None:
+            return {"anchor": np.zeros((0, 0, 2)), "since": np.zeros((0, 0), np.int64), "seen": np.zeros(0, np.int64)}
+        return {"anchor": self._anchor.copy(), "since": self._since.copy(), "seen": self._seen.copy()}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore `state_dict`; a ValueError names what does not fit (nothing changes then)."""
+        if not isinstance(state, dict) or set(state) != {"anchor", "since", "seen"}:
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"standing tracker state has keys {got}; expected ['anchor', 'seen', 'since']")
+        anchor, since, seen = (np.asarray(state[k]) for k in ("anchor", "since", "seen"))
+        if anchor.ndim != 3 or anchor.shape[2] != 2 or since.shape != anchor.shape[:2] or seen.shape != anchor.shape[:1]:
+            raise ValueError(f"standing tracker state: anchor {anchor.shape}, since {since.shape} and seen "
+                             f"{seen.shape} must be [E, N, 2], [E, N] and [E]")
+        if anchor.size == 0:
+            self._anchor = self._since = self._seen = None
+        else:
+            self._anchor = anchor.astype(np.float64)
+            self._since, self._seen = since.astype(np.int64), seen.astype(np.int64)
+
     def update(self, state: WorldState) -> np.ndarray:
         """[E, N] bool: the present agents that have stood still for ``still_time`` (call once per step)."""
         e, n = state.pos.shape[:2]

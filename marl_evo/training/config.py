@@ -19,6 +19,7 @@ import tomli_w
 from marl_evo.config import EnvConfig, load_toml
 from marl_evo.policies.rsl_models import ACTION_KINDS
 from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.vec_env import GOAL_KINDS
 
 __all__ = [
     "EVALUATION_KEYS",
@@ -44,6 +45,8 @@ TOP_LEVEL = {
     "observation": f"one of {list(OBSERVATION_KINDS)}",
     "actions": f"one of {list(ACTION_KINDS)}",
     "learn_pedestrians": "true or false",
+    "goal": f"one of {list(GOAL_KINDS)}: what the observations hold as the goal (waypoint: the hierarchical "
+            "navigator's, as wp+ shows it at evaluation; evaluate such a policy as wp+RUN_DIR)",
     "map_pool": "maps cached per config (a positive integer, or 0 for a new map every episode)",
     "threads": "torch and numba threads (a positive integer)",
     "prefetch": "true or false: draw upcoming scenarios in a worker process",
@@ -191,6 +194,10 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     out["learn_pedestrians"] = data.get("learn_pedestrians", False)
     if not isinstance(out["learn_pedestrians"], bool):
         _fail(source, f"learn_pedestrians = {out['learn_pedestrians']!r}: expected true or false")
+    if "goal" in data:  # only when given: configs without it resolve (and resume) as before
+        out["goal"] = data["goal"]
+        if out["goal"] not in GOAL_KINDS:
+            _fail(source, f"goal = {out['goal']!r}: expected one of {list(GOAL_KINDS)}")
     out["map_pool"] = check_int(source, "map_pool", data.get("map_pool", 64), 0)
     out["threads"] = check_int(source, "threads", data.get("threads", 1), 1)
     out["prefetch"] = data.get("prefetch", True)

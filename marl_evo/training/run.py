@@ -57,6 +57,7 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
         map_pool=config["map_pool"] or None,
         prefetch=config.get("prefetch", False),
         curriculum=curriculum,
+        goal=config.get("goal", "goal"),
     )
 
 

@@ -1,0 +1,38 @@
+"""Training with ``goal = "waypoint"``: the run's policy saw the navigator's waypoints and is evaluated as
+``wp+RUN_DIR``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from training_helpers import TINY_ENV, tiny, write
+
+from marl_evo.cli import main
+from marl_evo.config import EnvConfig
+from marl_evo.policies import load
+from marl_evo.policies.registry import NavigatorPolicy, TorchPolicy
+from marl_evo.training import resolve_training_config, train
+
+
+def test_goal_key_is_checked(tmp_path):
+    with pytest.raises(ValueError, match=r"goal = 'plan': expected one of \['goal', 'waypoint'\]"):
+        resolve_training_config(tiny(goal="plan"), tmp_path, "tiny.toml")
+    assert "goal" not in resolve_training_config(tiny(), tmp_path)  # default configs resolve as before
+    assert resolve_training_config(tiny(goal="waypoint"), tmp_path)["goal"] == "waypoint"
+
+
+def test_two_iterations_with_waypoint_goal_evaluate_as_wp_plus(tmp_path):
+    config = write(tmp_path / "tiny.toml", tiny(iterations=2, goal="waypoint"))
+    run = train(config, tmp_path / "runs", quiet=True, evaluate=False)
+    assert 'goal = "waypoint"' in (run / "config.toml").read_text()
+    env_file = tmp_path / "env.toml"
+    env = EnvConfig.from_dict(TINY_ENV)
+    env.to_toml(env_file)
+    policy = load(f"wp+{run}", env)
+    assert isinstance(policy, NavigatorPolicy) and isinstance(policy.inner, TorchPolicy)
+    out = tmp_path / "eval.json"
+    main(["evaluate", "--policy", f"wp+{run}", "--config", str(env_file), "--episodes", "2", "--seed", "0",
+          "--json", str(out), "--threads", "1"])
+    result = json.loads(out.read_text())
+    assert result["policy"] == f"wp+{run}" and len(result["episodes"]) == 2
