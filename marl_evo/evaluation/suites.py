@@ -5,7 +5,9 @@ A suite file (``envs/suites/NAME.toml``) names a metric, the runs per cell, a se
 starts (``start``):
 
 * ``"longest"``: the robot travels the longest shortest path of the cell's map (cached map 0 of its
-  config), one map and path per cell, each run with its own episode seed;
+  config), one map and path per cell, each run with its own episode seed; the path keeps the robot's
+  radius + ``start_clearance`` (at least `_PATH_CLEARANCE`) from the walls, so that its ends, which lie
+  in room corners, do too;
 * ``"config"``: every run draws its episode from its seed, as any evaluation does;
 * ``"fixed"``: ``goals`` fixed start-goal pairs per map (drawn once from the suite seed), each run
   with its own pedestrians; pedestrians that would start on the robot's fixed start are left out, and
@@ -165,8 +167,8 @@ def _tasks(suite: Suite, runs: int, cells: Sequence[SuiteCell]) -> list[_Task]:
             continue
         world = cached_map(base, 0)
         clearance = base.robot_radius + _PATH_CLEARANCE
-        if suite.start == "longest":
-            pairs = [world.longest_shortest_path(clearance)]
+        if suite.start == "longest":  # its ends keep the start clearance from the walls (they lie in corners)
+            pairs = [world.longest_shortest_path(base.robot_radius + max(_PATH_CLEARANCE, base.start_clearance))]
         else:
             rng = np.random.default_rng([suite.seed, ci])
             pairs = []
