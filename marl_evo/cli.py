@@ -93,6 +93,7 @@ COMMAND_MODULES = (
     "marl_evo.commands.demo",
     "marl_evo.commands.curriculum_plot",
     "marl_evo.commands.experiment",
+    "marl_evo.commands.study",
 )
 """Sub-commands that live in modules of their own (each exposes ``add_parser(subparsers)``)."""
 

@@ -1,0 +1,136 @@
+"""The curriculum study: its config, its sets, its checkpoint choice, its figures, and a quick run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from marl_evo.study import load_study, run_study
+from marl_evo.study.config import SetSpec
+from marl_evo.study.report import set_metrics
+from marl_evo.study.run import training_config, validation_checkpoints
+from marl_evo.study.sets import evaluation_sets
+from marl_evo.vec_env import TRAINING_SEED_BASE
+
+REPO = Path(__file__).resolve().parents[2]
+STUDY = REPO / "curricula" / "study.toml"
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "study.toml"
+    body = STUDY.read_text()
+    for name in ("training", "ranges"):
+        body = body.replace(f'{name} = "../', f'{name} = "{REPO}/')
+    body = body.replace('curriculum = "', f'curriculum = "{REPO}/curricula/')
+    path.write_text(body + text)
+    return path
+
+
+def test_shipped_study_loads_and_every_method_trains_the_same_learner():
+    study = load_study(STUDY)
+    assert [m.name for m in study.methods] == ["uniform", "fixed_hardest", "ect", "population", "learnability"]
+    configs = [training_config(study, m, 1) for m in study.methods]
+    for c in configs:
+        assert c["total_steps"] == study.total_steps and c["seed"] == 1
+        rest = {k: v for k, v in c.items() if k != "curriculum"}
+        assert rest == {k: v for k, v in configs[0].items() if k != "curriculum"}
+    assert len({c["curriculum"] for c in configs}) == len(configs)
+
+
+@pytest.mark.parametrize("extra, pattern", [
+    ("\nbogus = 1\n", r"unknown key\(s\) \['bogus'\]"),
+    ("\n[[methods]]\nname = \"x\"\ncurriculum = \"{REPO}/curricula/uniform.toml\"\ngoal = \"nowhere\"\n", r"goal = 'nowhere'.*'waypoint'"),
+])
+def test_config_errors_name_the_key(tmp_path, extra, pattern):
+    extra = extra.replace("{REPO}", str(REPO))
+    with pytest.raises(ValueError, match=pattern):
+        load_study(_write(tmp_path, extra))
+
+
+def test_set_ranges_are_checked():
+    with pytest.raises(ValueError, match=r"ranges.pedestrian_number = \[40, 20\]"):
+        SetSpec.from_dict("t", {"configs": 1, "episodes": 1, "seed": 0, "ranges": {"pedestrian_number": [40, 20]}})
+
+
+def test_sets_are_fixed_held_out_and_out_of_range():
+    study = load_study(STUDY)
+    validation, tests = evaluation_sets(study)
+    again_validation, again = evaluation_sets(study)
+    assert validation == again_validation and tests == again
+    uniform, hardest, outside = tests
+    assert len(uniform.configs) >= 300 and len(hardest.configs) == 7
+    assert {c for _, c in validation.configs}.isdisjoint({c for _, c in uniform.configs})
+    every_seed = [s for eval_set in (validation, *tests) for s in eval_set.seeds]
+    assert max(every_seed) < TRAINING_SEED_BASE
+    assert len(set(validation.seeds) | set(uniform.seeds) | set(hardest.seeds) | set(outside.seeds)) == len(every_seed)
+    for _, c in outside.configs:
+        assert 6 <= c.room_number <= 9 and 20 <= c.pedestrian_number <= 40 and c.pedestrian_speed == 2.5
+    for (name, c) in hardest.configs:
+        variable = name.split()[-1]
+        assert getattr(c, variable) != getattr(study_moderate(study), variable) or variable == "convexity"
+
+
+def study_moderate(study):
+    from marl_evo.config import VariableRanges
+
+    return VariableRanges.from_toml(study.ranges).moderate()
+
+
+def test_validation_checkpoints_every_budget_step_and_the_last():
+    points = [(it, (it + 1) * 100, Path(f"model_{it}.pt")) for it in range(0, 30, 2)]
+    chosen = validation_checkpoints(points, 700)
+    assert [p[1] for p in chosen] == [700, 1500, 2100, 2900]  # 2900: the 2800 point and the last
+    assert [p[1] for p in validation_checkpoints(points, 1000)] == [1100, 2100, 2900]  # the last, off the grid
+    assert validation_checkpoints([], 10) == []
+
+
+def _rec(reached: bool, walls: int = 0, peds: int = 0, perf: float = 0.0) -> dict:
+    return {"reached": reached, "wall_collisions": walls, "pedestrian_collisions": peds, "perfscore": perf}
+
+
+def test_set_metrics():
+    by_config = {f"c{i}": [_rec(True, perf=1.0)] * 4 for i in range(18)}
+    by_config["bad"] = [_rec(False, walls=2, perf=-1.0)] * 4
+    by_config["half"] = [_rec(True, perf=1.0), _rec(True, peds=1, perf=0.5), _rec(False), _rec(True, perf=1.0)]
+    m = set_metrics(by_config)
+    assert m["configs"] == 20 and m["episodes"] == 80
+    assert m["success"] == pytest.approx((72 + 2) / 80)
+    assert m["worst10"] == pytest.approx((0.0 + 0.5) / 2)  # the 2 worst of 20 configs
+    assert m["reach"] == pytest.approx((72 + 3) / 80)
+    assert m["collisions"] == pytest.approx((8 + 1) / 80)
+
+
+def test_quick_study_runs_resumes_and_reports(tmp_path):
+    study = load_study(STUDY).quick()
+    data = run_study(study, tmp_path, workers=0, quiet=True)
+    assert set(data["methods"]) == {"uniform", "fixed_hardest"}
+    for per_set in data["methods"].values():
+        assert set(per_set) == {"uniform", "hardest", "out_of_range"}
+        for metric in per_set["uniform"].values():
+            assert len(metric["per_seed"]) == 2 and metric["low"] <= metric["mean"] <= metric["high"]
+    for run in data["runs"].values():
+        assert run["training_steps"] >= study.total_steps and run["curve"]
+        assert run["chosen_iteration"] in [it for _s, _v, it in run["curve"]]
+    assert "straight" in data["baselines"]
+    text = (tmp_path / "curriculum.md").read_text()
+    assert "| uniform |" in text and "worst 10%" in text and (tmp_path / "curves.png").stat().st_size > 0
+    stored = json.loads((tmp_path / "study.json").read_text())
+    assert stored["study"]["total_steps"] == study.total_steps
+    # a rerun trains nothing and evaluates nothing again: the same figures from the stores
+    mtimes = {p: p.stat().st_mtime for p in tmp_path.glob("runs/*/*/model_*.pt")}
+    again = run_study(study, tmp_path, workers=0, quiet=True)
+    assert again["methods"] == data["methods"] or _nan_equal(again["methods"], data["methods"])
+    assert mtimes == {p: p.stat().st_mtime for p in tmp_path.glob("runs/*/*/model_*.pt")}
+
+
+def _nan_equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_nan_equal(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_nan_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return a == b
