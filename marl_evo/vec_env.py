@@ -42,7 +42,8 @@ builds at evaluation, with the observation kind and sensors of this batch) plans
 replans as it does at evaluation and builds the observations, every step for every environment.
 Rewards, episode ends, the logged episodes and the curriculum's outcomes stay those of the real goal. A
 policy trained so is evaluated as ``wp+RUN_DIR`` or ``wp+policies/NAME.pt``: it is then shown the same
-waypoints. The default ``goal = "goal"`` changes nothing.
+waypoints. The navigator's plans and standing tracker are part of `get_state`, so such a run resumes
+exactly too. The default ``goal = "goal"`` changes nothing.
 """
 
 from __future__ import annotations
