@@ -76,7 +76,8 @@ def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
 
 
 def policy_meta(config: Mapping[str, Any], env: Any) -> dict[str, Any]:
-    """The policy description stored with the actor's weights (what the registry needs to rebuild it)."""
+    """The policy description stored with the actor's weights (what the registry needs to rebuild it);
+    ``goal`` says "waypoint" for a policy trained on the navigator's waypoints (use it as ``wp+``)."""
     ec = config["env"]
     return {
         "format": POLICY_FORMAT,
@@ -91,6 +92,7 @@ def policy_meta(config: Mapping[str, Any], env: Any) -> dict[str, Any]:
         "max_turn": float(ec["robot_max_turn"]),
         "group": str(config["runner"]["obs_groups"]["actor"][0]),
         "actor": copy.deepcopy(config["actor"]),
+        **({"goal": config["goal"]} if config.get("goal", "goal") != "goal" else {}),
     }
 
 
@@ -223,18 +225,21 @@ def resume(runner: Any, run_dir: Path, stream: Any) -> int:
     return 0
 
 
-def export_policy(run_dir: str | Path) -> Path:
-    """Write ``policy.pt`` (actor weights + description) from the run's newest checkpoint."""
+def export_policy(run_dir: str | Path, iteration: int | None = None, out: str | Path | None = None) -> Path:
+    """Write a policy file (actor weights + description) from one of the run's checkpoints: the newest,
+    or ``model_<iteration>.pt``; to ``out`` (default: the run's ``policy.pt``)."""
     run_dir = Path(run_dir)
-    found = checkpoints(run_dir)
+    found = dict(checkpoints(run_dir))
     if not found:
         raise ValueError(f"run folder {str(run_dir)!r} has no model_*.pt checkpoint to export")
-    it, path = found[-1]
-    data = read_checkpoint(path)
+    it = max(found) if iteration is None else int(iteration)
+    if it not in found:
+        raise ValueError(f"run folder {str(run_dir)!r} has no model_{it}.pt; its checkpoints: {sorted(found)}")
+    data = read_checkpoint(found[it])
     meta = dict(data["infos"]["policy"])
     meta["trained_iterations"] = it + 1
-    out = run_dir / "policy.pt"
-    tmp = run_dir / "policy.pt.tmp"
+    out = Path(out) if out is not None else run_dir / "policy.pt"
+    tmp = out.with_name(out.name + ".tmp")
     torch.save({"policy": meta, "actor_state_dict": data["actor_state_dict"]}, tmp)
     os.replace(tmp, out)
     return out

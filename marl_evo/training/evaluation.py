@@ -18,13 +18,16 @@ __all__ = ["final_evaluation"]
 
 
 def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quiet: bool) -> None:
-    """Evaluate ``run_dir/policy.pt`` as ``config["evaluation"]`` says; the report goes to evaluation.json."""
+    """Evaluate ``run_dir/policy.pt`` as ``config["evaluation"]`` says (as ``wp+`` the policy when it trained
+    on waypoints); the report goes to evaluation.json."""
     from marl_evo.evaluation.rollout import evaluate, format_summary
     from marl_evo.policies.registry import load as load_policy
 
     ev = config["evaluation"]
     env_config = EnvConfig.from_dict(config["env"])
-    policy = load_policy(str(run_dir / "policy.pt"), env_config)
+    # a policy trained on the navigator's waypoints is evaluated inside the navigator, as it trained
+    prefix = "wp+" if config.get("goal", "goal") == "waypoint" else ""
+    policy = load_policy(prefix + str(run_dir / "policy.pt"), env_config)
     t0 = time.perf_counter()
     report = evaluate(
         env_config,

@@ -154,3 +154,16 @@ def test_add_state_errors(tmp_path):
     with pytest.raises(StateError, match=r"resume\.curriculum\.history\[0\]: cannot store a builtins\.object"):
         runner.save(str(tmp_path / "model_0.pt"))
     assert not (tmp_path / "model_0.pt").exists()
+
+
+def test_export_policy_from_a_chosen_checkpoint(tmp_path):
+    from marl_evo.training import train
+
+    run = train(tiny(iterations=3), tmp_path, name="run", quiet=True, evaluate=False)
+    out = export_policy(run, iteration=1, out=tmp_path / "chosen.pt")
+    data = torch.load(out, weights_only=True)
+    assert data["policy"]["trained_iterations"] == 2
+    chosen = torch.load(run / "model_1.pt", weights_only=True)["actor_state_dict"]
+    assert all(torch.equal(data["actor_state_dict"][k], chosen[k]) for k in chosen)
+    with pytest.raises(ValueError, match=r"no model_7.pt; its checkpoints: \[0, 1, 2\]"):
+        export_policy(run, iteration=7)

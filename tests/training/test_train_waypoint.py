@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from training_helpers import TINY_ENV, tiny, write
 
 from marl_evo.cli import main
@@ -36,3 +37,12 @@ def test_two_iterations_with_waypoint_goal_evaluate_as_wp_plus(tmp_path):
           "--json", str(out), "--threads", "1"])
     result = json.loads(out.read_text())
     assert result["policy"] == f"wp+{run}" and len(result["episodes"]) == 2
+
+
+def test_a_waypoint_run_records_its_goal_and_is_finally_evaluated_inside_the_navigator(tmp_path):
+    run = train(tiny(iterations=1, goal="waypoint"), tmp_path, name="wp", quiet=True)
+    meta = torch.load(run / "policy.pt", weights_only=True)["policy"]
+    assert meta["goal"] == "waypoint"
+    assert json.loads((run / "evaluation.json").read_text())["policy"].startswith("wp+")
+    plain = train(tiny(iterations=1), tmp_path, name="plain", quiet=True, evaluate=False)
+    assert "goal" not in torch.load(plain / "policy.pt", weights_only=True)["policy"]
