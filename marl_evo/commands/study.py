@@ -14,7 +14,13 @@ def cmd_study(args: argparse.Namespace) -> int:
     study = load_study(args.config)
     if args.quick:
         study = study.quick()
-    run_study(study, args.out, executor=args.executor, workers=args.workers, address=args.address)
+    run_study(study, args.out, executor=args.executor, workers=args.workers, address=args.address,
+              quiet=args.no_progress)
+    if args.ship:
+        from marl_evo.study.ship import ship
+
+        for path in ship(args.out, args.ship).values():
+            print(f"shipped {path}")
     return 0
 
 
@@ -34,6 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--out", required=True, help="output folder (rerun with the same folder to resume)")
     p.add_argument("--quick", action="store_true",
                    help="the same study at a test size: two methods, two seeds, a few iterations, small sets")
+    p.add_argument("--ship", default=None, metavar="DIR",
+                   help="afterwards, export the best curriculum run (chosen on validation) and the uniform run of "
+                   "the same seed as DIR/ppo_rooms_curriculum.pt and DIR/ppo_rooms_dr.pt, with model cards")
     add_executor_arguments(p, workers=2)
     p.set_defaults(func=cmd_study)
     return p

@@ -124,6 +124,17 @@ def test_quick_study_runs_resumes_and_reports(tmp_path):
     again = run_study(study, tmp_path, workers=0, quiet=True)
     assert again["methods"] == data["methods"] or _nan_equal(again["methods"], data["methods"])
     assert mtimes == {p: p.stat().st_mtime for p in tmp_path.glob("runs/*/*/model_*.pt")}
+    # shipping: the curriculum run with the best validation success and the uniform run of its seed
+    from marl_evo.policies import load
+    from marl_evo.study.ship import choose_shipped, ship
+
+    picks = choose_shipped(data)
+    assert picks["curriculum"].startswith("fixed_hardest/") and picks["dr"] == "uniform/" + picks["curriculum"].split("/")[1]
+    written = ship(tmp_path, tmp_path / "policies")
+    for name in ("ppo_rooms_curriculum", "ppo_rooms_dr"):
+        assert load(str(written[name])).meta["trained_iterations"] >= 1
+        card = written[f"{name}.md"].read_text()
+        assert "Held-out figures" in card and "| (a) configs drawn uniformly" in card
 
 
 def _nan_equal(a, b) -> bool:
