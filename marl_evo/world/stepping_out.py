@@ -2,13 +2,13 @@
 walk across the route (the paper's complex experiment).
 
 `EnvConfig.hidden_pedestrians` = k turns the last k scripted walkers of an episode into such walkers.
-Each one starts with its disc touching a wall face (its surface 0.05-0.2 m from the wall; in a doorway
+Each one starts with its disc touching a wall face (its surface 0.05-0.3 m from the wall; in a doorway
 that is the door's jamb), beside the robot's shortest route from its start to its goal and off it (so
 that while it waits it closes nothing), preferably out of sight of the route a few metres before the
 point it crosses (the robot's lidar shadow). It stands until a release time, then walks at the config's
-pedestrian speed straight across the route to a point up to 2 m beyond it and back, again and again.
-The release time is drawn so that it reaches the route about when a robot driving the route at its
-preferred speed would get there (0-1.5 s before): a time-triggered ambush, which needs no reactive
+pedestrian speed straight across the route to a point 1.5-3 m beyond it, off the route, and stays
+there. The release time is drawn so that it reaches the route about when a robot driving the route at
+its preferred speed would get there (0-1.5 s before): a time-triggered ambush, which needs no reactive
 controller (the random walker's speed redraw releases it: plan speed 0, speed range (v, v), period =
 the release time; see `marl_evo.controllers.scripted.RandomWalk`).
 
@@ -41,14 +41,20 @@ AHEAD_MIN, BEHIND_GOAL = 2.0, 1.0
 SIGHT_BACK = 3.0
 """A start counts as hidden when a wall blocks the line to it from the route point this far [m]
 before its crossing point."""
-CROSS_BEYOND = (2.0, 1.5, 1.0, 0.5)
-"""Tried distances [m] the walk goes past the route (the first that is clear is taken)."""
+CROSS_BEYOND = (3.0, 2.5, 2.0, 1.5)
+"""Tried distances [m] the walk goes past the route: the first whose walk is clear and whose end keeps
+the walker `ROUTE_GAP` off the robot's disc on the route is taken (a start with none is not used)."""
 EARLY = (0.0, 1.5)
 """The walker reaches the route this many seconds (uniform) before the robot's nominal arrival."""
 LATE_MARGIN = 2.0
 """The crossing is reached at the robot's preferred speed at least this long [s] before the time limit."""
 MAX_CANDIDATES = 64
 """Candidate starts checked for a clear walk and for sight per walker (a random subset)."""
+CROSSINGS = 6
+"""Route points tried as the crossing of each candidate start: the nearest and others within reach."""
+CHUNK, CHUNKS = 32, 4
+"""(start, crossing) pairs checked at a time, in random order, until one out of sight is found (at most
+``CHUNKS`` times; then one in sight)."""
 
 
 def hidden_stream(seed: int) -> np.random.Generator:
@@ -80,7 +86,7 @@ def hide_walkers(world_map: Map, config: EnvConfig, robot, pedestrians: list, rn
             bands[wall] = _band(world_map, tree, wall)
         others = [(robot.position, robot.radius), (robot.goal, robot.radius)] + [
             (a.position, a.radius) for j, a in enumerate(out) if j != i]
-        walker = _hidden_walker(world_map, config, out[i], route, bands[wall], others, rng)
+        walker = _hidden_walker(world_map, config, out[i], route, tree, bands[wall], others, rng)
         if walker is not None:
             out[i] = walker
     return out
@@ -112,7 +118,7 @@ def _route(world_map: Map, start: tuple[float, float], goal: tuple[float, float]
     return points, s
 
 
-def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, band, others, rng: np.random.Generator):
+def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, tree, band, others, rng: np.random.Generator):
     """A hidden walker in place of ``agent`` (same radius), or None where no start fits."""
     from marl_evo.world.scenario import AgentPlan, WalkerPaths
 
@@ -132,26 +138,59 @@ def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, band, others
         idx = np.sort(rng.choice(idx, MAX_CANDIDATES, replace=False))
     if len(idx) == 0:
         return None
-    start, cross = spots[idx], points[nearest[idx]]
+    # crossings: the nearest route point and a few more within reach of each start
+    pairs = []
+    for k, near in zip(idx, tree.query_ball_point(spots[idx], ROUTE_REACH)):
+        near = np.asarray(near, dtype=np.int64)
+        more = rng.choice(near, min(CROSSINGS - 1, len(near)), replace=False) if len(near) else near
+        pairs += [(k, int(nearest[k]))] + [(k, int(m)) for m in more if m != nearest[k]]
+    idx, crossing = (np.array(v, dtype=np.int64) for v in zip(*pairs))
+    ahead = (along[crossing] >= AHEAD_MIN) & (along[crossing] <= latest)
+    idx, crossing = idx[ahead], crossing[ahead]
+    order = rng.permutation(len(idx))
     walks = WalkerPaths(world_map)
-    clearance = np.full(len(idx), radius + PATH_MARGIN)
-    ok = walks.clear(start, cross, clearance)  # the crossing point is in sight of the start
-    idx, start, cross = idx[ok], start[ok], cross[ok]
-    if len(idx) == 0:
-        return None
-    view = points[np.searchsorted(along, along[nearest[idx]] - SIGHT_BACK).clip(0, len(along) - 1)]
-    hidden = ~world_map.segment_is_free(view, start)
-    pool = np.flatnonzero(hidden) if hidden.any() else np.arange(len(idx))
-    pick = int(pool[int(rng.integers(len(pool)))])
+    beyond = np.array(CROSS_BEYOND)
+    fallback = None
+    for chunk in np.array_split(order, max(1, math.ceil(len(order) / CHUNK)))[:CHUNKS]:  # most find one
+        found = _walks(world_map, walks, tree, points, along, spots, idx[chunk], crossing[chunk], beyond,
+                       radius + PATH_MARGIN, radius + config.robot_radius + ROUTE_GAP)
+        if found is None:
+            continue
+        hidden = found[-1]
+        if hidden.any():
+            found = tuple(f[hidden] for f in found)
+            break
+        fallback = found if fallback is None else fallback
+    else:
+        if fallback is None:
+            return None
+        found = fallback
+    start, cross, unit, end, crossing, _ = found
+    pick = int(rng.integers(len(start)))
     p, q = start[pick], cross[pick]
-    unit = (q - p) / max(float(np.hypot(*(q - p))), 1e-9)
-    ends = q[None] + np.array(CROSS_BEYOND)[:, None] * unit[None]
-    clear = walks.clear(np.repeat(p[None], len(ends), 0), ends, np.full(len(ends), radius + PATH_MARGIN))
-    end = ends[int(np.argmax(clear))] if clear.any() else q
     v = config.pedestrian_speed
-    arrival = float(along[nearest[idx[pick]]]) / config.robot_speed
+    arrival = float(along[crossing[pick]]) / config.robot_speed
     release = arrival - float(np.hypot(*(q - p))) / max(v, 1e-9) - float(rng.uniform(*EARLY))
     release = max(release, config.dt)
-    plan = AgentPlan(waypoints=np.stack([end, p]), speed=0.0, speed_range=(v, v), period=release)
+    plan = AgentPlan(waypoints=end[pick][None].copy(), speed=0.0, speed_range=(v, v), period=release)
     return replace(agent, controller="random_walk", position=p.copy(), goal=p.copy(), plan=plan,
-                   heading=float(np.arctan2(unit[1], unit[0])), v_max=v, max_turn=np.pi)
+                   heading=float(np.arctan2(unit[pick, 1], unit[pick, 0])), v_max=v, max_turn=np.pi)
+
+
+def _walks(world_map: Map, walks, tree, points, along, spots, idx, crossing, beyond, wall_clearance: float, route_clearance: float):
+    """Of the (start, crossing) pairs, those whose walk across the route to one of the ``beyond``
+    distances past it is clear of the walls and ends ``route_clearance`` off the route: (start, crossing
+    point, direction, end, crossing index, hidden from the route `SIGHT_BACK` before it), or None."""
+    start, cross = spots[idx], points[crossing]
+    unit = (cross - start) / np.maximum(np.hypot(*(cross - start).T), 1e-9)[:, None]
+    ends = cross[:, None] + beyond[None, :, None] * unit[:, None]  # [c, b, 2]
+    c, b = len(idx), len(beyond)
+    clear = walks.clear(np.repeat(start, b, 0), ends.reshape(-1, 2), np.full(c * b, wall_clearance)).reshape(c, b)
+    fine = clear & (tree.query(ends.reshape(-1, 2))[0].reshape(c, b) >= route_clearance)
+    ok = fine.any(axis=1)
+    if not ok.any():
+        return None
+    end = ends[ok, np.argmax(fine[ok], axis=1)]
+    view = points[np.searchsorted(along, along[crossing[ok]] - SIGHT_BACK).clip(0, len(along) - 1)]
+    hidden = ~np.asarray(world_map.segment_is_free(view, start[ok]), dtype=bool)
+    return start[ok], cross[ok], unit[ok], end, crossing[ok], hidden

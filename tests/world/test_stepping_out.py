@@ -69,34 +69,33 @@ def test_hidden_walkers_start_against_a_wall_beside_the_route(seed):
         others = [b for j, b in enumerate(hidden.agents) if j != i]
         gaps = [np.hypot(*(a.position - b.position)) - a.radius - b.radius for b in others]
         assert min(gaps) >= ROOMS.start_clearance
-        # the walk goes across the route: its segment passes within a grid cell of it
-        end = a.plan.waypoints[0]
+        # the walk goes across the route (its segment passes within a grid cell of it) and ends off it
+        (end,) = a.plan.waypoints
+        assert np.linalg.norm(points - end, axis=1).min() >= a.radius + ROOMS.robot_radius + ROUTE_GAP - 1e-9
         t = np.linspace(0.0, 1.0, 200)[:, None]
         walk = a.position + t * (end - a.position)
         assert np.min(np.linalg.norm(walk[:, None] - points[None], axis=-1)) <= 0.1
 
 
-def test_hidden_walkers_wait_until_their_release_then_cross():
+def test_hidden_walkers_wait_until_their_release_then_cross_once():
     scenario = build_scenario(HIDDEN, 1)
     sim = CrowdSimulation(HIDDEN, 1, robot_controller="static")
     sim.reset([1], None, scenarios=[scenario])
     which = _hidden(scenario)
-    start = sim.state.pos[0, which].copy()
     release = np.array([scenario.agents[i].plan.period for i in which])
-    moved_at = np.full(len(which), np.inf)
-    t = 0.0
-    trail = []
-    for _ in range(int(release.max() / HIDDEN.dt) + 6):
+    ends = np.array([scenario.agents[i].plan.waypoints[0] for i in which])
+    trail = [sim.state.pos[0, which].copy()]
+    for _ in range(int(release.max() / HIDDEN.dt) + 60):
         sim.step()
-        t += HIDDEN.dt
-        here = sim.state.pos[0, which]
-        trail.append(here.copy())
-        moving = np.linalg.norm(here - start, axis=1) > 1e-9
-        moved_at = np.where(moving & ~np.isfinite(moved_at), t, moved_at)
-    # each stands still until its release time, then walks at the config's speed
-    assert np.all(moved_at >= release - 1e-9) and np.all(moved_at <= release + HIDDEN.dt + 1e-9)
-    speed = np.linalg.norm(trail[-1] - trail[-2], axis=1) / HIDDEN.dt
-    assert np.allclose(speed, HIDDEN.pedestrian_speed, atol=1e-6)
+        trail.append(sim.state.pos[0, which].copy())
+    trail = np.array(trail)  # [steps + 1, k, 2]
+    step = np.linalg.norm(np.diff(trail, axis=0), axis=-1)  # [steps, k]
+    first = np.argmax(step > 1e-9, axis=0)  # the first step that moves
+    # each stands still until its release time, then walks at the config's speed ...
+    assert np.all((first + 1) * HIDDEN.dt >= release - 1e-9) and np.all(first * HIDDEN.dt <= release + 1e-9)
+    assert np.allclose(step[first + 1, np.arange(len(which))], HIDDEN.pedestrian_speed * HIDDEN.dt, atol=1e-6)
+    # ... across the route to its end, where it stays
+    assert np.allclose(trail[-1], ends, atol=1e-6)
 
 
 def test_hidden_walkers_need_scripted_walkers_and_leave_overrides_alone():
