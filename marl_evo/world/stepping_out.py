@@ -6,8 +6,8 @@ Each one starts with its disc touching a wall face (its surface 0.05-0.3 m from 
 that is the door's jamb), beside the robot's shortest route from its start to its goal and off it (so
 that while it waits it closes nothing), preferably out of sight of the route a few metres before the
 point it crosses (the robot's lidar shadow). It stands until a release time, then walks at the config's
-pedestrian speed straight across the route to a point 1.5-3 m beyond it, off the route, and stays
-there. The release time is drawn so that it reaches the route about when a robot driving the route at
+pedestrian speed straight across the route to a point 1.5-3 m beyond it, off the route and apart
+from the other agents' starts and the other hidden walkers' stops, and stays there. The release time is drawn so that it reaches the route about when a robot driving the route at
 its preferred speed would get there (0-1.5 s before): a time-triggered ambush, which needs no reactive
 controller (the random walker's speed redraw releases it: plan speed 0, speed range (v, v), period =
 the release time; see `marl_evo.controllers.scripted.RandomWalk`).
@@ -80,15 +80,17 @@ def hide_walkers(world_map: Map, config: EnvConfig, robot, pedestrians: list, rn
     tree = cKDTree(route[0])
     bands: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     out = list(pedestrians)
+    stops: list[tuple[np.ndarray, float]] = []  # where the hidden walkers placed so far stop
     for i in chosen:
         wall = math.ceil((out[i].radius + PATH_MARGIN) / 0.05 - 1e-9) * 0.05  # a few cached masks
         if wall not in bands:
             bands[wall] = _band(world_map, tree, wall)
         others = [(robot.position, robot.radius), (robot.goal, robot.radius)] + [
             (a.position, a.radius) for j, a in enumerate(out) if j != i]
-        walker = _hidden_walker(world_map, config, out[i], route, tree, bands[wall], others, rng)
+        walker = _hidden_walker(world_map, config, out[i], route, tree, bands[wall], others + stops, rng)
         if walker is not None:
             out[i] = walker
+            stops.append((walker.plan.waypoints[0], walker.radius))
     return out
 
 
@@ -133,7 +135,8 @@ def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, tree, band, 
     pos = np.array([p for p, _ in others]).reshape(-1, 2)
     rad = np.array([r for _, r in others])
     gap = (np.linalg.norm(spots[idx, None] - pos[None], axis=-1) - rad[None] - radius).min(axis=1)
-    idx = idx[gap >= max(config.start_clearance, PREFERRED_GAP)]
+    apart = max(config.start_clearance, PREFERRED_GAP)
+    idx = idx[gap >= apart]
     if len(idx) > MAX_CANDIDATES:
         idx = np.sort(rng.choice(idx, MAX_CANDIDATES, replace=False))
     if len(idx) == 0:
@@ -153,7 +156,7 @@ def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, tree, band, 
     fallback = None
     for chunk in np.array_split(order, max(1, math.ceil(len(order) / CHUNK)))[:CHUNKS]:  # most find one
         found = _walks(world_map, walks, tree, points, along, spots, idx[chunk], crossing[chunk], beyond,
-                       radius + PATH_MARGIN, radius + config.robot_radius + ROUTE_GAP)
+                       radius + PATH_MARGIN, radius + config.robot_radius + ROUTE_GAP, (pos, rad + radius + apart))
         if found is None:
             continue
         hidden = found[-1]
@@ -177,16 +180,20 @@ def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, tree, band, 
                    heading=float(np.arctan2(unit[pick, 1], unit[pick, 0])), v_max=v, max_turn=np.pi)
 
 
-def _walks(world_map: Map, walks, tree, points, along, spots, idx, crossing, beyond, wall_clearance: float, route_clearance: float):
+def _walks(world_map: Map, walks, tree, points, along, spots, idx, crossing, beyond, wall_clearance: float,
+           route_clearance: float, keep_off: tuple[np.ndarray, np.ndarray]):
     """Of the (start, crossing) pairs, those whose walk across the route to one of the ``beyond``
-    distances past it is clear of the walls and ends ``route_clearance`` off the route: (start, crossing
-    point, direction, end, crossing index, hidden from the route `SIGHT_BACK` before it), or None."""
+    distances past it is clear of the walls and ends ``route_clearance`` off the route and outside the
+    discs ``keep_off`` (centres [m, 2], radii [m]: the other agents and stops): (start, crossing point,
+    direction, end, crossing index, hidden from the route `SIGHT_BACK` before it), or None."""
     start, cross = spots[idx], points[crossing]
     unit = (cross - start) / np.maximum(np.hypot(*(cross - start).T), 1e-9)[:, None]
     ends = cross[:, None] + beyond[None, :, None] * unit[:, None]  # [c, b, 2]
     c, b = len(idx), len(beyond)
     clear = walks.clear(np.repeat(start, b, 0), ends.reshape(-1, 2), np.full(c * b, wall_clearance)).reshape(c, b)
     fine = clear & (tree.query(ends.reshape(-1, 2))[0].reshape(c, b) >= route_clearance)
+    centres, reach = keep_off
+    fine &= (np.linalg.norm(ends[:, :, None] - centres[None, None], axis=-1) >= reach[None, None]).all(axis=-1)
     ok = fine.any(axis=1)
     if not ok.any():
         return None

@@ -72,6 +72,9 @@ def test_hidden_walkers_start_against_a_wall_beside_the_route(seed):
         # the walk goes across the route (its segment passes within a grid cell of it) and ends off it
         (end,) = a.plan.waypoints
         assert np.linalg.norm(points - end, axis=1).min() >= a.radius + ROOMS.robot_radius + ROUTE_GAP - 1e-9
+        stops = [b.position for b in others] + [hidden.agents[j].plan.waypoints[0] for j in which if j != i]
+        radii = [b.radius for b in others] + [hidden.agents[j].radius for j in which if j != i]
+        assert min(np.hypot(*(end - p)) - a.radius - r for p, r in zip(stops, radii)) >= ROOMS.start_clearance
         t = np.linspace(0.0, 1.0, 200)[:, None]
         walk = a.position + t * (end - a.position)
         assert np.min(np.linalg.norm(walk[:, None] - points[None], axis=-1)) <= 0.1
