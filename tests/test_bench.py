@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from marl_evo.bench import learning, simulation
 
 
@@ -16,6 +18,29 @@ def test_simulation_rows():
 
 def test_learning_rows_put_the_environment_beside_the_learner():
     rows = {name: (value, unit) for name, value, unit in learning.rows(quick=True)}
-    assert len(rows) == 5 and all(unit == "samples/s" and value > 0 for value, unit in rows.values())
+    # (an environment-side row is inf when a noisy timing puts the learner above end to end)
+    assert len(rows) == 8 and all(value > 0 for value, _ in rows.values())
+    assert sum(unit == "samples/s" for _, unit in rows.values()) == 7
     assert any("prefetched in a worker" in n for n in rows) and any("learner alone" in n for n in rows)
     assert sum("environment side alone" in n for n in rows) == 2
+    # the shipped model's learner with its fixed features cached and computed, and their ratio
+    shipped = [n for n in rows if "shipped model (ppo_open_arena.toml)" in n]
+    assert len(shipped) == 2 and any("cached per sample" in n for n in shipped)
+    assert any("computed in every pass" in n for n in shipped)
+    (ratio_name,) = [n for n, (_, unit) in rows.items() if unit == "x"]
+    cached, computed = (rows[n][0] for n in sorted(shipped))
+    assert rows[ratio_name][0] == pytest.approx(cached / computed)
+
+
+def test_feature_cache_rows_need_a_model_with_features(tmp_path):
+    """A config whose models compute no fixed features has nothing to compare: a clear error."""
+    config = tmp_path / "mlp.toml"
+    config.write_text(
+        'num_envs = 2\n[env]\nfile = "%s"\n'
+        '[actor]\nclass_name = "rsl_rl.models:MLPModel"\nhidden_dims = [8]\n'
+        '[actor.distribution_cfg]\nclass_name = "GaussianDistribution"\n'
+        '[critic]\nclass_name = "rsl_rl.models:MLPModel"\nhidden_dims = [8]\n'
+        % (learning.SHIPPED_CONFIG.parents[1] / "envs" / "ga3c_open_arena.toml").as_posix()
+    )
+    with pytest.raises(ValueError, match="no fixed features"):
+        learning.feature_cache_rows(config=config, num_envs=2, steps=2, repeats=1)

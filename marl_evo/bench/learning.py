@@ -8,6 +8,12 @@ shown as its own rate: the environment costs less than the learner when that rat
 The end-to-end run is timed with scenarios prefetched in a worker process (what ``marl-evo train``
 does) and without.
 
+Feature-cache rows (`feature_cache_rows`): the learner alone (``PPO.update`` on one collected batch) of
+the shipped model, the actor and critic tables of ``policies/ppo_open_arena.toml`` (lidar sectors,
+closest approaches and the velocity-obstacle map) on its env and PPO settings, with the model's fixed
+features cached in the batch's observations (`marl_evo.training.features.FeatureCache`, what training
+does) and computed in every forward pass; the two alternate on the same batch, and their ratio.
+
 Curriculum rows (`curriculum_rows`, in the full run): the same PPO loop as ``marl-evo train`` with each
 shipped curriculum (curricula/NAME.toml, unchanged) on the paper's training ranges (their fixed
 parameters: rooms, 28 m arena, 360-beam lidar), against plain training on the ranges' moderate config
@@ -203,6 +209,55 @@ def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = N
     return out
 
 
+SHIPPED_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "ppo_open_arena.toml"
+
+
+def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG, num_envs: int | None = None,
+                       steps: int | None = None, repeats: int | None = None) -> list[Row]:
+    """The feature-cache rows (module docstring): a training config's learner alone with its model's fixed
+    features cached per sample and computed in every pass (median of ``repeats`` updates each)."""
+    from marl_evo.training import load_training_config, runner_class, train_cfg
+    from marl_evo.training.features import FeatureCache
+    from marl_evo.training.run import build_env
+
+    num_envs = num_envs or (16 if quick else 64)
+    steps = steps or (16 if quick else 32)
+    repeats = repeats or (2 if quick else 5)
+    resolved = load_training_config(config)
+    resolved.update(num_envs=num_envs, map_pool=8, prefetch=False)
+    resolved["runner"] = {**resolved["runner"], "num_steps_per_env": steps, "save_interval": 1000}
+    torch.manual_seed(0)
+    env = build_env(resolved)
+    try:
+        learner_env = FeatureCache.wrap(env, resolved)
+        if not isinstance(learner_env, FeatureCache):
+            raise ValueError(f"{config}: its models declare no fixed features to cache")
+        with contextlib.redirect_stdout(io.StringIO()):
+            runner = runner_class()(learner_env, train_cfg(resolved), log_dir=None, device="cpu")
+            runner.learn(1)  # one batch collected (features kept with each sample) and a warm-up update
+    finally:
+        env.close()
+    storage = runner.alg.storage
+    cached = storage.observations
+    computed = cached.exclude(*learner_env.featurizers)  # the same batch without the features
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for _ in range(repeats):
+        for cache in (True, False):  # alternating: both see the same machine load
+            storage.observations = cached if cache else computed
+            t0 = time.perf_counter()
+            runner.alg.update()
+            times[cache].append(time.perf_counter() - t0)
+    storage.observations = cached
+    batch = num_envs * steps
+    rate = {cache: batch / sorted(t)[len(t) // 2] for cache, t in times.items()}
+    name = f"PPO learner alone, shipped model ({Path(config).name}), {batch}-sample batch"
+    return [
+        (f"{name}, fixed features cached per sample", rate[True], "samples/s"),
+        (f"{name}, fixed features computed in every pass", rate[False], "samples/s"),
+        ("shipped model's learner: features cached / computed in every pass", rate[True] / rate[False], "x"),
+    ]
+
+
 def rows(quick: bool = False) -> list[Row]:
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 2 if quick else 5
@@ -228,6 +283,7 @@ def rows(quick: bool = False) -> list[Row]:
         label = "prefetched" if prefetch else "in the loop"
         out.append((f"environment side alone (end to end minus learner), scenarios {label}",
                     1 / env_cost if env_cost > 0 else float("inf"), "samples/s"))
+    out.extend(feature_cache_rows(quick))
     if not quick:  # each curriculum's first update scores configs: tens of seconds, not a quick figure
         out.extend(curriculum_rows())
     return out
