@@ -34,13 +34,13 @@ def test_learning_rows_put_the_environment_beside_the_learner():
 
 def test_feature_cache_rows_need_a_model_with_features(tmp_path):
     """A config whose models compute no fixed features has nothing to compare: a clear error."""
+    env = (learning.SHIPPED_CONFIG.parents[1] / "envs" / "ga3c_open_arena.toml").as_posix()
     config = tmp_path / "mlp.toml"
     config.write_text(
-        'num_envs = 2\n[env]\nfile = "%s"\n'
+        f'num_envs = 2\n[env]\nfile = "{env}"\n'
         '[actor]\nclass_name = "rsl_rl.models:MLPModel"\nhidden_dims = [8]\n'
         '[actor.distribution_cfg]\nclass_name = "GaussianDistribution"\n'
         '[critic]\nclass_name = "rsl_rl.models:MLPModel"\nhidden_dims = [8]\n'
-        % (learning.SHIPPED_CONFIG.parents[1] / "envs" / "ga3c_open_arena.toml").as_posix()
     )
     with pytest.raises(ValueError, match="no fixed features"):
         learning.feature_cache_rows(config=config, num_envs=2, steps=2, repeats=1)

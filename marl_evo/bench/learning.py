@@ -231,7 +231,7 @@ def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONF
     try:
         learner_env = FeatureCache.wrap(env, resolved)
         if not isinstance(learner_env, FeatureCache):
-            raise ValueError(f"{config}: its models declare no fixed features to cache")
+            raise ValueError(f"{config}: its models declare no fixed features to cache")  # noqa: TRY004
         with contextlib.redirect_stdout(io.StringIO()):
             runner = runner_class()(learner_env, train_cfg(resolved), log_dir=None, device="cpu")
             runner.learn(1)  # one batch collected (features kept with each sample) and a warm-up update
