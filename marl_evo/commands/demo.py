@@ -1,9 +1,13 @@
-"""``marl-evo demo``: the main job on the built-in defaults, a small sensitivity ranking and a small matrix.
+"""``marl-evo demo``: the main job on the built-in defaults, a small sensitivity ranking, a small matrix
+and a short curriculum training run.
 
 The ranking evaluates the published GA3C-CADRL when its checkpoint is given or found (``--ga3c``, or
 ``../shared/ga3c_cadrl`` next to the working directory), else a shipped policy, else the classical
 MPC controller; the matrix puts straight, the classical MPC, GA3C-CADRL and the shipped policies
-against every pedestrian controller. A few minutes on two cores; rerunning resumes.
+against every pedestrian controller. Then a short run of ``policies/curriculum_population.toml`` (its
+learner and env unchanged; a budget of minutes, a smaller population with a generation every few
+iterations so that several generations happen) trains into ``OUT/curriculum/`` with its
+``curriculum.png``. A few minutes on two cores; rerunning resumes (the training from its checkpoints).
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Any
 
 from marl_evo.commands.common import (
     add_executor_arguments,
@@ -23,6 +28,58 @@ SIZES = {
     "default": {"maps": 20, "episodes": 200, "sweep": 5, "matrix_episodes": 50},
     "quick": {"maps": 2, "episodes": 4, "sweep": 0, "matrix_episodes": 4},
 }
+
+ROOT = Path(__file__).resolve().parents[2]
+CURRICULUM_RUN = ROOT / "policies" / "curriculum_population.toml"
+# The short curriculum run: changes to the shipped training config (top level and [runner]) and to its
+# population (curricula/population.toml). Default: 196,608 environment steps, scoring included (at most
+# 96 iterations of 64 envs x 32 steps; 1.1-1.8 s each on a free core), a generation of 8 members every
+# 8 iterations (11 generations in the README's run); quick: 2 tiny iterations, a generation after each.
+CURRICULUM_SIZES: dict[str, dict[str, dict[str, Any]]] = {
+    "default": {"run": {"iterations": 96, "total_steps": 196_608}, "runner": {"save_interval": 16},
+                "population": {"size": 8, "generation_every": 8}},
+    "quick": {"run": {"iterations": 2, "total_steps": 2 * 8 * 8, "num_envs": 8},
+              "runner": {"num_steps_per_env": 8, "save_interval": 1},
+              "population": {"size": 4, "generation_every": 1, "min_episodes": 0}},
+}
+
+
+def curriculum_demo_config(out_dir: Path, quick: bool = False, source: Path = CURRICULUM_RUN) -> dict[str, Any]:
+    """The shipped population-curriculum training config with the demo's budget (`CURRICULUM_SIZES`).
+
+    Its curriculum, with the demo's population options and absolute file paths, is written to
+    ``out_dir/population.toml`` (a training config names its curriculum by path)."""
+    import tomli_w
+
+    from marl_evo.config import load_toml
+    from marl_evo.curriculum.registry import curriculum_class
+
+    size = CURRICULUM_SIZES["quick" if quick else "default"]
+    config = load_toml(source)
+    config.update(size["run"])
+    config["runner"] = {**config.get("runner", {}), **size["runner"]}
+    shipped = (source.parent / config["curriculum"]).resolve()
+    curriculum = load_toml(shipped)
+    options = curriculum_class(curriculum["name"]).Options
+    for key in ("ranges", *getattr(options, "FILE_FIELDS", ())):  # relative paths: from the shipped file
+        value = curriculum.get(key)
+        if isinstance(value, str) and value not in getattr(options, "FILE_WORDS", ()):
+            curriculum[key] = str((shipped.parent / value).resolve())
+    curriculum.update(size["population"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "population.toml"
+    path.write_text(tomli_w.dumps(curriculum), encoding="utf-8")
+    config["curriculum"] = str(path.resolve())
+    return config
+
+
+def population_line(record: dict[str, Any]) -> str:
+    """One line of a population record of ``curriculum.jsonl``: generation, steps, mean levels."""
+    levels = ", ".join(f"{name} {value:.2f}" for name, value in (record.get("levels") or {}).items())
+    members = len(record.get("population") or [])
+    return (f"generation {record.get('generation', 0)} at {record['step']:,} environment steps "
+            f"({record.get('scoring_steps', 0):,} scoring), {members} members, mean levels "
+            f"(0 easiest, 1 hardest): {levels}")
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -47,6 +104,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"marl-evo demo -> {out}/")
     print(f"  sensitivity of {main}: 7 variables, {size['maps']} maps x {size['episodes']} episodes per point")
     print(f"  matrix: {', '.join(robots)} x {', '.join(pedestrians)}, {size['matrix_episodes']} episodes per cell")
+    course = CURRICULUM_SIZES["quick" if args.quick else "default"]
+    if CURRICULUM_RUN.is_file():
+        print(f"  curriculum: {CURRICULUM_RUN.name} ({course['run']['total_steps']:,} environment steps, a population "
+              f"of {course['population']['size']}, a generation every {course['population']['generation_every']} "
+              f"iteration(s)) -> {out / 'curriculum'}/")
     if ga3c is None and not args.no_ga3c:
         print("  (GA3C-CADRL checkpoint not found: pass --ga3c PREFIX, e.g. ../shared/ga3c_cadrl/network_01900000)")
     t0 = time.perf_counter()
@@ -64,31 +126,57 @@ def cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     matrix_paths = write_matrix(matrix, out / "matrix")
+    print()
+    print(to_markdown(sens).split("## Sweeps")[0].rstrip())
+    run_dir = _curriculum_run(args, out) if CURRICULUM_RUN.is_file() else None
     wall = time.perf_counter() - t0
     index = out / "README.md"
     index.write_text(
         "# marl-evo demo\n\n"
         f"Ran in {wall:.0f} s. Sensitivity ranking of `{main}`: [sensitivity.md](sensitivity/sensitivity.md), "
         "![sensitivity](sensitivity/sensitivity.png)\n\n"
-        "Policy matrix: [matrix.md](matrix/matrix.md), ![matrix](matrix/matrix.png)\n",
+        "Policy matrix: [matrix.md](matrix/matrix.md), ![matrix](matrix/matrix.png)\n"
+        + ("\nPopulation curriculum, a short run: ![curriculum](curriculum/curriculum.png)\n" if run_dir else ""),
         encoding="utf-8",
     )
-    print()
-    print(to_markdown(sens).split("## Sweeps")[0].rstrip())
     print()
     print(f"done in {wall:.0f} s. Report: {index}")
     print(f"  sensitivity: {sens_paths['markdown']}, {sens_paths['png']}, {sens_paths['json']}")
     print(f"  matrix:      {matrix_paths['markdown']}, {matrix_paths['png']}, {matrix_paths['json']}")
+    if run_dir is not None:
+        print(f"  curriculum:  {run_dir / 'curriculum.png'}, {run_dir / 'curriculum.jsonl'}, policy {run_dir / 'policy.pt'}")
     return 0
+
+
+def _curriculum_run(args: argparse.Namespace, out: Path) -> Path:
+    """Train the short population-curriculum run into ``out/curriculum`` (resumed if there) and print its
+    last population record; scoring episodes run in this process unless --workers or --executor say."""
+    from marl_evo.curriculum.log import read_log
+    from marl_evo.training import train
+
+    run_dir = out / "curriculum"
+    config = curriculum_demo_config(run_dir, quick=args.quick)
+    print()
+    print(f"population curriculum: {CURRICULUM_RUN.name}, {config['total_steps']:,} environment steps -> {run_dir}/")
+    train(config, out, name=run_dir.name, quiet=args.no_progress, evaluate=False, executor=args.executor,
+          workers=args.workers or 0, address=args.address)
+    records = read_log(run_dir)
+    if records:
+        print(f"  last update: {population_line(records[-1])}")
+    print(f"  picture: {run_dir / 'curriculum.png'}")
+    return run_dir
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "demo",
-        help="the main job on the defaults: a small sensitivity ranking and policy matrix, with pictures",
+        help="the main job on the defaults: a small sensitivity ranking, policy matrix and curriculum run, "
+        "with pictures",
         description="Run a small sensitivity ranking (GA3C-CADRL if its checkpoint is found) and a small "
-        "robot-vs-pedestrian matrix of the available policies, write Markdown, JSON and PNG reports under "
-        "OUT and print where they are. A few minutes on two cores; rerunning resumes.",
+        "robot-vs-pedestrian matrix of the available policies, then a short training run of the population "
+        "curriculum (policies/curriculum_population.toml with a budget of minutes) into OUT/curriculum with "
+        "its curriculum.png; write Markdown, JSON and PNG reports under OUT and print where they are. A few "
+        "minutes on two cores; rerunning resumes.",
     )
     p.add_argument("--out", default="marl-evo-demo", help="output folder (default: marl-evo-demo)")
     p.add_argument("--ga3c", default=None, help="GA3C-CADRL checkpoint prefix (default: look in ../shared/ga3c_cadrl)")

@@ -67,9 +67,19 @@ def test_matrix_command(tmp_path):
 def test_demo_quick(tmp_path, capsys):
     out = tmp_path / "demo"
     assert run("demo", "--out", str(out), "--quick", "--no-ga3c", "--workers", "0", "--no-progress") == 0
-    for path in ("README.md", "sensitivity/sensitivity.md", "sensitivity/sensitivity.png", "matrix/matrix.png"):
+    for path in ("README.md", "sensitivity/sensitivity.md", "sensitivity/sensitivity.png", "matrix/matrix.png",
+                 "curriculum/curriculum.png", "curriculum/curriculum.jsonl", "curriculum/policy.pt"):
         assert (out / path).exists(), path
-    assert f"Report: {out / 'README.md'}" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"Report: {out / 'README.md'}" in printed
+    records = [json.loads(line) for line in (out / "curriculum" / "curriculum.jsonl").read_text().splitlines()]
+    assert records[0]["event"] == "start" and records[-1]["generation"] >= 1  # a generation in --quick too
+    assert records[-1]["step"] == demo.CURRICULUM_SIZES["quick"]["run"]["total_steps"]
+    assert f"picture: {out / 'curriculum' / 'curriculum.png'}" in printed and "mean levels" in printed
+    assert "curriculum.png" in (out / "README.md").read_text()
+    # a rerun resumes: the training has nothing left to do and the log keeps its records
+    assert run("demo", "--out", str(out), "--quick", "--no-ga3c", "--workers", "0", "--no-progress") == 0
+    assert len((out / "curriculum" / "curriculum.jsonl").read_text().splitlines()) == len(records)
 
 
 def test_evaluate_several_configs_with_trajectories(tmp_path, capsys):
