@@ -53,9 +53,14 @@ def set_metrics(records_by_config: Mapping[str, Sequence[Mapping[str, Any]]]) ->
     }
 
 
-def _over_seeds(values: Sequence[float]) -> dict[str, Any]:
+BOUNDS = {"success": (0.0, 1.0), "worst10": (0.0, 1.0), "reach": (0.0, 1.0), "collisions": (0.0, math.inf)}
+"""Where a figure can lie: a t interval over few seeds is clipped to it."""
+
+
+def _over_seeds(values: Sequence[float], metric: str = "") -> dict[str, Any]:
     m, low, high = mean_interval(values)
-    return {"mean": m, "low": low, "high": high, "per_seed": list(values)}
+    lo, hi = BOUNDS.get(metric, (-math.inf, math.inf))
+    return {"mean": m, "low": max(low, lo), "high": min(high, hi), "per_seed": list(values)}
 
 
 def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any], candidates: Mapping[str, Any],
@@ -77,7 +82,7 @@ def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any]
     for m in study.methods:
         keys = [f"{m.name}/seed{s}" for s in study.seeds]
         methods[m.name] = {
-            s: {metric: _over_seeds([run_data[k]["test"][s][metric] for k in keys]) for metric, _ in METRICS}
+            s: {metric: _over_seeds([run_data[k]["test"][s][metric] for k in keys], metric) for metric, _ in METRICS}
             for s in set_names
         }
     base = {label: {s: set_metrics(test[f"baseline:{label}"][s]) for s in set_names}
@@ -113,8 +118,9 @@ def to_markdown(data: Mapping[str, Any], figure: str = "curves.png") -> str:
         "each run's checkpoint). Test sets, never used to choose anything: "
         + "; ".join(f"{SET_TITLES.get(n, n)}: {v['configs']} configs x {v['episodes']} episodes"
                     for n, v in sets.items() if n != "validation") + ".")
-    lines.append("Each method cell: mean over training seeds [95% t interval over seeds]; baselines (not trained "
-                 "here): one policy, no interval.")
+    lines.append("Each method cell: mean over training seeds [95% t interval over seeds, clipped to the figure's "
+                 "range]; baselines (not trained here): one policy, no interval. Run wall times: the run's last "
+                 "uninterrupted part (a run resumed after a kill counts from its resume).")
     lines.append("")
     for s in (n for n in sets if n != "validation"):
         lines.append(f"### {SET_TITLES.get(s, s)}")
@@ -124,7 +130,7 @@ def to_markdown(data: Mapping[str, Any], figure: str = "curves.png") -> str:
         for name, per_set in data["methods"].items():
             lines.append(f"| {name} | " + " | ".join(_cell(per_set[s][m]) for m, _ in METRICS) + " |")
         for label, per_set in data["baselines"].items():
-            lines.append(f"| {label} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
+            lines.append(f"| {Path(label).stem if label.endswith('.pt') else label} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
         lines.append("")
     lines.append("### Training runs")
     lines.append("")

@@ -20,6 +20,9 @@ __all__ = ["UNIFORM", "choose_shipped", "ship"]
 UNIFORM = "uniform"
 """The method that is domain randomisation (no curriculum): the baseline of the same seed is shipped."""
 
+FIXED = "fixed_hardest"
+"""A fixed config, not a curriculum that adapts: shipped as the curriculum policy only if the study has no other."""
+
 NAMES = {"curriculum": "ppo_rooms_curriculum", "dr": "ppo_rooms_dr"}
 
 
@@ -28,10 +31,12 @@ def _validation_success(run: Mapping[str, Any]) -> float:
 
 
 def choose_shipped(data: Mapping[str, Any]) -> dict[str, str]:
-    """``{"curriculum": run key, "dr": run key}``: the curriculum run with the best validation success at
-    its chosen checkpoint (ties: the earlier method and seed in the study's order), and the uniform run
-    of the same seed."""
-    curriculum = [k for k in data["runs"] if k.split("/")[0] != UNIFORM]
+    """``{"curriculum": run key, "dr": run key}``: the run of an adaptive curriculum (not uniform, not
+    fixed_hardest) with the best validation success at its chosen checkpoint (ties: the earlier method and
+    seed in the study's order), and the uniform run of the same seed."""
+    curriculum = [k for k in data["runs"] if k.split("/")[0] not in (UNIFORM, FIXED)]
+    if not curriculum:  # no adaptive curriculum in the study: the fixed one
+        curriculum = [k for k in data["runs"] if k.split("/")[0] != UNIFORM]
     if not curriculum:
         raise ValueError("the study has no curriculum method besides 'uniform' to ship")
     best = max(curriculum, key=lambda k: (_validation_success(data["runs"][k]), -curriculum.index(k)))
