@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.config import DESIGN_VARIABLES, load_toml
+from marl_evo.training.config import check_int
 
 __all__ = ["GOALS", "Method", "SetSpec", "StudyConfig", "load_study"]
 
@@ -24,12 +25,6 @@ def _check_keys(source: str, data: Mapping[str, Any], allowed: tuple[str, ...]) 
     unknown = sorted(set(data) - set(allowed))
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-
-
-def _int(source: str, key: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{source}: {key} = {value!r}; expected an integer >= {low}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -62,7 +57,7 @@ class SetSpec:
     @classmethod
     def from_dict(cls, source: str, data: Mapping[str, Any], *, configs_needed: bool = True) -> SetSpec:
         _check_keys(source, data, ("configs", "episodes", "seed", "ranges"))
-        configs = _int(source, "configs", data.get("configs", 1), 1) if configs_needed else 0
+        configs = check_int(source, "configs", data.get("configs", 1), 1) if configs_needed else 0
         ranges = []
         for name, bounds in dict(data.get("ranges", {})).items():
             if name not in DESIGN_VARIABLES:
@@ -71,7 +66,7 @@ class SetSpec:
                     isinstance(b, (int, float)) and not isinstance(b, bool) for b in bounds) or bounds[0] > bounds[1]:
                 raise ValueError(f"{source}.ranges.{name} = {bounds!r}; expected [low, high] numbers with low <= high")
             ranges.append((name, (bounds[0], bounds[1])))
-        return cls(configs, _int(source, "episodes", data.get("episodes"), 1), _int(source, "seed", data.get("seed"), 0),
+        return cls(configs, check_int(source, "episodes", data.get("episodes"), 1), check_int(source, "seed", data.get("seed"), 0),
                    tuple(ranges))
 
 
@@ -113,14 +108,15 @@ class StudyConfig:
             test_hardest=replace(self.test_hardest, episodes=2),
             test_out_of_range=replace(self.test_out_of_range, configs=1, episodes=2),
             baselines=tuple(b for b in self.baselines if b == "straight"), eval_num_envs=2,
-            overrides=_merge(dict(self.overrides), small),
+            overrides=merge_tables(self.overrides, small),
         )
 
 
-def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+def merge_tables(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``changes`` applied, nested tables merged key by key."""
     out = dict(base)
     for k, v in changes.items():
-        out[k] = _merge(dict(out.get(k, {})), v) if isinstance(v, Mapping) else v
+        out[k] = merge_tables(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
     return out
 
 
@@ -158,7 +154,7 @@ def load_study(path: str | Path) -> StudyConfig:
     seeds = data.get("seeds", [])
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"{source}: seeds = {seeds!r}; expected a list of distinct non-negative integers")
-    seeds = tuple(_int(source, "seeds[]", s, 0) for s in seeds)
+    seeds = tuple(check_int(source, "seeds[]", s, 0) for s in seeds)
     tests = dict(data.get("test", {}))
     _check_keys(f"{source}: test", tests, TEST_SETS)
     missing = [t for t in TEST_SETS if t not in tests]
@@ -169,8 +165,8 @@ def load_study(path: str | Path) -> StudyConfig:
     baselines = data.get("baselines", [])
     if not isinstance(baselines, list) or not all(isinstance(b, str) for b in baselines):
         raise ValueError(f"{source}: baselines = {baselines!r}; expected a list of policy specs")
-    total = _int(source, "total_steps", data.get("total_steps"), 1)
-    every = _int(source, "validate_every", data.get("validate_every"), 1)
+    total = check_int(source, "total_steps", data.get("total_steps"), 1)
+    every = check_int(source, "validate_every", data.get("validate_every"), 1)
     if every > total:
         raise ValueError(f"{source}: validate_every = {every} is larger than total_steps = {total}")
     overrides = data.get("overrides", {})
@@ -183,6 +179,6 @@ def load_study(path: str | Path) -> StudyConfig:
         test_uniform=SetSpec.from_dict(f"{source}: test.uniform", tests["uniform"]),
         test_hardest=SetSpec.from_dict(f"{source}: test.hardest", tests["hardest"], configs_needed=False),
         test_out_of_range=SetSpec.from_dict(f"{source}: test.out_of_range", tests["out_of_range"]),
-        baselines=tuple(baselines), eval_num_envs=_int(source, "eval_num_envs", data.get("eval_num_envs", 16), 1),
+        baselines=tuple(baselines), eval_num_envs=check_int(source, "eval_num_envs", data.get("eval_num_envs", 16), 1),
         overrides=dict(overrides), source=source,
     )

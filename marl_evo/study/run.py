@@ -26,7 +26,7 @@ from typing import Any
 
 from marl_evo.config import load_toml
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
-from marl_evo.study.config import Method, StudyConfig
+from marl_evo.study.config import Method, StudyConfig, merge_tables
 from marl_evo.study.sets import EvalSet, evaluation_sets
 
 __all__ = ["checkpoint_steps", "run_study", "training_config", "validation_checkpoints"]
@@ -40,18 +40,11 @@ def _absolute(base: Path, value: str) -> str:
     return str(p if p.is_absolute() else (base / p).resolve())
 
 
-def _merge(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in changes.items():
-        out[k] = _merge(dict(out.get(k, {})), v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
-    return out
-
-
 def training_config(study: StudyConfig, method: Method, seed: int) -> dict[str, Any]:
     """The training config of one (method, seed): the study's training file with its overrides, the
     method's curriculum, the seed and the budget (iterations enough to reach it; the budget ends it)."""
     here = study.training.parent
-    raw = _merge(load_toml(study.training), study.overrides)
+    raw = merge_tables(load_toml(study.training), study.overrides)
     env = dict(raw.get("env", {}))
     if "file" in env:
         env["file"] = _absolute(here, env["file"])
