@@ -15,10 +15,13 @@ from typing import Any
 from marl_evo.config import DESIGN_VARIABLES, load_toml
 from marl_evo.training.config import check_int
 
-__all__ = ["GOALS", "Method", "SetSpec", "StudyConfig", "load_study"]
+__all__ = ["GOALS", "MODES", "Method", "SetSpec", "StudyConfig", "load_study"]
 
 GOALS = ("goal", "waypoint")
 """What the learning robot sees as its goal: the episode's goal, or the hierarchical navigator's waypoint."""
+
+MODES = ("plain", "wp+")
+"""How a trained policy is evaluated: on its own, or inside the hierarchical navigator (``wp+``)."""
 
 
 def _check_keys(source: str, data: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
@@ -29,18 +32,38 @@ def _check_keys(source: str, data: Mapping[str, Any], allowed: tuple[str, ...]) 
 
 @dataclass(frozen=True)
 class Method:
-    """One curriculum under study: ``name`` (its label), ``curriculum`` (a curriculum TOML) and what the
-    policy sees as its goal (``goal``: one of `GOALS`; "waypoint" is evaluated as ``wp+`` the policy)."""
+    """One curriculum under study: ``name`` (its label), ``curriculum`` (a curriculum TOML), what the
+    policy sees as its goal (``goal``: one of `GOALS`) and how its runs are evaluated (``evaluate``: modes
+    of `MODES`; the first validates and chooses the checkpoint, every one is tested; by default "wp+"
+    for a waypoint-trained policy and "plain" otherwise)."""
 
     name: str
     curriculum: Path
     goal: str = "goal"
+    evaluate: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.name or "/" in self.name:
             raise ValueError(f"methods: name = {self.name!r}; expected a non-empty name without '/'")
         if self.goal not in GOALS:
             raise ValueError(f"methods.{self.name}: goal = {self.goal!r}; expected one of {list(GOALS)}")
+        bad = [m for m in self.evaluate if m not in MODES]
+        if bad or len(set(self.evaluate)) != len(self.evaluate):
+            raise ValueError(f"methods.{self.name}: evaluate = {list(self.evaluate)!r}; expected distinct modes "
+                             f"of {list(MODES)}")
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        """The evaluation modes, the first choosing the checkpoint."""
+        return self.evaluate or (("wp+",) if self.goal == "waypoint" else ("plain",))
+
+    def row(self, mode: str) -> str:
+        """The report's label of this method evaluated in ``mode``."""
+        return self.name if mode == self.modes[0] else f"{self.name} ({mode})"
+
+    def test_key(self, checkpoint: str, mode: str) -> str:
+        """The evaluation key of a chosen checkpoint in ``mode`` (the first mode's is the checkpoint's own)."""
+        return checkpoint if mode == self.modes[0] else f"{checkpoint}#{mode}"
 
 
 @dataclass(frozen=True)
@@ -142,11 +165,14 @@ def load_study(path: str | Path) -> StudyConfig:
         raise ValueError(f"{source}: ranges = {data.get('ranges')!r}: no such ranges file (the training ranges)")
     methods = []
     for i, m in enumerate(data.get("methods", [])):
-        _check_keys(f"{source}: methods[{i}]", m, ("name", "curriculum", "goal"))
+        _check_keys(f"{source}: methods[{i}]", m, ("name", "curriculum", "goal", "evaluate"))
         curriculum = here / str(m.get("curriculum", ""))
         if not curriculum.is_file():
             raise ValueError(f"{source}: methods[{i}].curriculum = {m.get('curriculum')!r}: no such curriculum file")
-        methods.append(Method(str(m.get("name", "")), curriculum, str(m.get("goal", "goal"))))
+        modes = m.get("evaluate", [])
+        if not isinstance(modes, list) or not all(isinstance(x, str) for x in modes):
+            raise ValueError(f"{source}: methods[{i}].evaluate = {modes!r}; expected a list of modes of {list(MODES)}")
+        methods.append(Method(str(m.get("name", "")), curriculum, str(m.get("goal", "goal")), tuple(modes)))
     if not methods:
         raise ValueError(f"{source}: methods: expected at least one [[methods]] table")
     if len({m.name for m in methods}) != len(methods):

@@ -76,21 +76,27 @@ def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any]
         info = dict(trained.get(key, {}))
         info["curve"] = curve
         info["chosen_iteration"] = int(chosen[key].rsplit("@", 1)[1])
+        method = study.method(key.split("/")[0])
         info["test"] = {s: set_metrics(test[chosen[key]][s]) for s in set_names}
+        for mode in method.modes[1:]:
+            info[f"test {mode}"] = {s: set_metrics(test[method.test_key(chosen[key], mode)][s]) for s in set_names}
         run_data[key] = info
     methods: dict[str, Any] = {}
     for m in study.methods:
         keys = [f"{m.name}/seed{s}" for s in study.seeds]
-        methods[m.name] = {
-            s: {metric: _over_seeds([run_data[k]["test"][s][metric] for k in keys], metric) for metric, _ in METRICS}
-            for s in set_names
-        }
+        for i, mode in enumerate(m.modes):
+            field = "test" if i == 0 else f"test {mode}"
+            methods[m.row(mode)] = {
+                s: {metric: _over_seeds([run_data[k][field][s][metric] for k in keys], metric) for metric, _ in METRICS}
+                for s in set_names
+            }
     base = {label: {s: set_metrics(test[f"baseline:{label}"][s]) for s in set_names}
             for label in (b.split("baseline:", 1)[-1] for b in baselines)}
     return {
         "study": {
             "name": study.name, "source": study.source, "training": str(study.training),
-            "methods": [{"name": m.name, "curriculum": str(m.curriculum), "goal": m.goal} for m in study.methods],
+            "methods": [{"name": m.name, "curriculum": str(m.curriculum), "goal": m.goal, "evaluate": list(m.modes)}
+                        for m in study.methods],
             "seeds": list(study.seeds), "total_steps": study.total_steps, "validate_every": study.validate_every,
             "sets": {"validation": {"configs": len(validation_set.configs), "episodes": len(validation_set.seeds)},
                      **{s.name: {"configs": len(s.configs), "episodes": len(s.seeds)} for s in test_sets}},

@@ -135,8 +135,8 @@ def validation_checkpoints(points: Sequence[tuple[int, int, Path]], every: int) 
 
 
 # ------------------------------------------------------------------------------------ evaluation
-def _policy_spec(method: Method | None, path: Path | str) -> str:
-    return ("wp+" if method is not None and method.goal == "waypoint" else "") + str(path)
+def _policy_spec(mode: str, path: Path | str) -> str:
+    return ("wp+" if mode == "wp+" else "") + str(path)
 
 
 def _set_settings(s: EvalSet) -> dict[str, Any]:
@@ -218,12 +218,14 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
     validation, tests = evaluation_sets(study)
     candidates: dict[str, list[tuple[int, int, Path]]] = {}
     policies: dict[str, str] = {}
+    paths: dict[str, Path] = {}
     for key, task in runs.items():
         points = validation_checkpoints(checkpoint_steps(Path(task["folder"]), task["config"]), study.validate_every)
         candidates[key] = points
         method = study.method(key.split("/")[0])
         for it, _steps, path in points:
-            policies[f"{key}@{it}"] = _policy_spec(method, path)
+            paths[f"{key}@{it}"] = path
+            policies[f"{key}@{it}"] = _policy_spec(method.modes[0], path)
     say(f"validation: {len(policies)} checkpoint(s) x {validation.episodes} episodes")
     val = evaluate(policies, [validation], out / "validation.jsonl", num_envs=study.eval_num_envs, executor=executor,
                    workers=workers, address=address, progress=not quiet, desc="validation")
@@ -232,7 +234,11 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
     for key, points in candidates.items():
         best = max(points, key=lambda p: (success_of(val[f"{key}@{p[0]}"]["validation"]), p[0]))
         chosen[key] = f"{key}@{best[0]}"
-    test_policies = {c: policies[c] for c in chosen.values()}
+    test_policies = {}
+    for key, c in chosen.items():
+        method = study.method(key.split("/")[0])
+        for mode in method.modes:
+            test_policies[method.test_key(c, mode)] = _policy_spec(mode, paths[c])
     baselines = {f"baseline:{b}": _resolve_spec(study, b) for b in study.baselines}
     test_policies.update(baselines)
     say(f"test: {len(test_policies)} polic(ies) x {sum(s.episodes for s in tests)} episodes")

@@ -145,3 +145,32 @@ def _nan_equal(a, b) -> bool:
     if isinstance(a, float) and math.isnan(a):
         return isinstance(b, float) and math.isnan(b)
     return a == b
+
+
+def test_evaluation_modes_are_checked_and_default_to_the_training_goal(tmp_path):
+    from marl_evo.study.config import Method
+
+    assert Method("a", STUDY).modes == ("plain",)
+    assert Method("a", STUDY, goal="waypoint").modes == ("wp+",)
+    both = Method("a", STUDY, evaluate=("plain", "wp+"))
+    assert both.row("plain") == "a" and both.row("wp+") == "a (wp+)"
+    assert both.test_key("a/seed1@3", "plain") == "a/seed1@3" and both.test_key("a/seed1@3", "wp+") == "a/seed1@3#wp+"
+    extra = f'\n[[methods]]\nname = "x"\ncurriculum = "{REPO}/curricula/uniform.toml"\nevaluate = ["plain", "alone"]\n'
+    with pytest.raises(ValueError, match=r"methods.x: evaluate = \['plain', 'alone'\]; expected distinct modes of \['plain', 'wp\+'\]"):
+        load_study(_write(tmp_path, extra))
+
+
+def test_quick_waypoint_study_tests_each_mode(tmp_path):
+    study = load_study(REPO / "curricula" / "study_waypoint.toml").quick()
+    assert [(m.name, m.goal, m.modes) for m in study.methods] == [
+        ("uniform", "goal", ("plain", "wp+")), ("uniform_waypoint", "waypoint", ("wp+",))]
+    data = run_study(study, tmp_path, workers=0, quiet=True)
+    assert list(data["methods"]) == ["uniform", "uniform (wp+)", "uniform_waypoint"]
+    keys = {json.loads(line)["key"].split("|")[0] for line in (tmp_path / "test.jsonl").read_text().splitlines()[1:]}
+    plain = [k for k in keys if k.startswith("uniform/") and "#" not in k]
+    # the same chosen checkpoints, alone and inside the navigator; the waypoint runs only inside it
+    assert len(plain) == 2 and sorted(k + "#wp+" for k in plain) == sorted(k for k in keys if k.endswith("#wp+"))
+    assert len([k for k in keys if k.startswith("uniform_waypoint/")]) == 2
+    for key, run in data["runs"].items():
+        assert ("test wp+" in run) == key.startswith("uniform/")
+    assert "| uniform (wp+) |" in (tmp_path / "curriculum.md").read_text()
