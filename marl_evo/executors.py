@@ -52,9 +52,16 @@ class ChunkStore:
     fingerprint. Appends are flushed and synced, so a killed run loses at most the chunk being written
     (a torn last line is dropped when the store is next opened)."""
 
-    def __init__(self, path: str | Path, fingerprint: str) -> None:
+    def __init__(self, path: str | Path, fingerprint: str | None) -> None:
         self.path = Path(path)
         self.fingerprint = fingerprint
+
+    @classmethod
+    def read(cls, path: str | Path) -> dict[str, Any]:
+        """The chunks of an existing store, whatever settings they were computed for (to report on them)."""
+        if not Path(path).is_file():
+            raise ValueError(f"{path}: no such chunk store")
+        return cls(path, None).load()
 
     def load(self) -> dict[str, Any]:
         """The chunks already saved (empty if the file does not exist yet)."""
@@ -74,7 +81,7 @@ class ChunkStore:
             header = {}
         if header.get("format") != STORE_FORMAT:
             raise ValueError(f"{self.path} is not a marl-evo chunk store; use another output folder or delete it")
-        if header.get("fingerprint") != self.fingerprint:
+        if self.fingerprint is not None and header.get("fingerprint") != self.fingerprint:
             raise ValueError(
                 f"{self.path} holds chunks computed with other settings (fingerprint {header.get('fingerprint')}, "
                 f"this run {self.fingerprint}); use another output folder, or delete the file to start afresh"

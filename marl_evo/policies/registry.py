@@ -25,6 +25,7 @@ does not fit the config) raises ValueError naming the spec and what is allowed, 
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -264,7 +265,7 @@ def load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
     return policy
 
 
-def _load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
+def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = False) -> RobotPolicy:
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"policy spec {spec!r}: expected {spec_help()}")
     spec = spec.strip()
@@ -279,7 +280,7 @@ def _load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
                 f"followed by {spec_help()}"
             )
         canonical = f"{NAVIGATOR_PREFIX}{WALLS_OPTION if walls else ''}{inner}"
-        return NavigatorPolicy(canonical, _load(inner, config), config, walls_as_neighbours=walls)
+        return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config, walls_as_neighbours=walls)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
     if spec in scripted_names():
@@ -291,6 +292,10 @@ def _load(spec: str, config: EnvConfig | None = None) -> RobotPolicy:
         policy = _load_torch(spec, path)
         if config is not None:
             _check_fits(policy, config)
+        if policy.meta.get("goal") == "waypoint" and not in_navigator:
+            warnings.warn(
+                f"policy {spec!r} was trained with the navigator's waypoint as its goal; on its own it sees the "
+                f"episode's goal instead (use wp+{spec} to drive it as it was trained)", stacklevel=3)
         return policy
     raise ValueError(f"unknown policy spec {spec!r}: expected {spec_help()}")
 

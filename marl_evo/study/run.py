@@ -190,6 +190,21 @@ def _resolve_spec(study: StudyConfig, spec: str) -> str:
     return prefix + head + sep + path
 
 
+def _check_baselines(study: StudyConfig, baselines: Mapping[str, str]) -> None:
+    """Every baseline loads now, not after hours of training (a missing file is named)."""
+    import warnings
+
+    from marl_evo.policies import load
+
+    for label, spec in baselines.items():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                load(spec)
+        except Exception as e:  # any failure to load is the config's error, reported with its name
+            raise ValueError(f"{study.source}: baselines: {label.removeprefix('baseline:')!r} does not load: {e}") from e
+
+
 def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", workers: int | None = None,
               address: str | None = None, quiet: bool = False, stream: Any = None) -> dict[str, Any]:
     """Run (or resume) the study into ``out``; returns the report's data (also written there)."""
@@ -198,6 +213,8 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
     from marl_evo.study.report import build_report, write_report
 
     stream = stream or sys.stdout
+    baselines = {f"baseline:{b}": _resolve_spec(study, b) for b in study.baselines}
+    _check_baselines(study, baselines)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = (lambda msg: None) if quiet else (lambda msg: print(msg, file=stream, flush=True))
@@ -239,7 +256,6 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
         method = study.method(key.split("/")[0])
         for mode in method.modes:
             test_policies[method.test_key(c, mode)] = _policy_spec(mode, paths[c])
-    baselines = {f"baseline:{b}": _resolve_spec(study, b) for b in study.baselines}
     test_policies.update(baselines)
     say(f"test: {len(test_policies)} polic(ies) x {sum(s.episodes for s in tests)} episodes")
     test = evaluate(test_policies, tests, out / "test.jsonl", num_envs=study.eval_num_envs, executor=executor,

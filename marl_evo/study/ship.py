@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from marl_evo.executors import ChunkStore
 from marl_evo.study.report import SET_TITLES
 
 __all__ = ["UNIFORM", "choose_shipped", "ship"]
@@ -115,7 +116,7 @@ def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
     study_out, dest = Path(study_out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     data = json.loads((study_out / "study.json").read_text())
-    raw = _read_store(study_out / "test.jsonl")
+    raw = ChunkStore.read(study_out / "test.jsonl")
     test: dict[str, Any] = {}
     for k, v in raw.items():
         pkey, sname, ckey = k.split("|")
@@ -134,14 +135,3 @@ def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
         written[f"{name}.md"] = card
     return written
 
-
-def _read_store(path: Path) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    lines = path.read_text(encoding="utf-8").splitlines()
-    for line in lines[1:]:
-        try:
-            item = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        out[str(item["key"])] = item["result"]
-    return out

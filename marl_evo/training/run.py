@@ -61,6 +61,17 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
     )
 
 
+def _check_start_checkpoints(resolved: Mapping[str, Any]) -> None:
+    """A model's start checkpoint (a TensorFlow prefix: PATH.index beside it) must exist before the run
+    folder is written, so a missing one leaves nothing behind."""
+    for name in ("actor", "critic"):
+        prefix = resolved.get(name, {}).get("checkpoint")
+        if prefix and not Path(str(prefix) + ".index").is_file():
+            raise ValueError(
+                f"[{name}] checkpoint = {prefix!r}: no checkpoint there ({prefix}.index not found); the published "
+                "GA3C-CADRL network is read from shared/ga3c_cadrl/network_01900000 beside the repository")
+
+
 def train(
     config: str | Path | Mapping[str, Any],
     out: str | Path = "runs",
@@ -109,6 +120,7 @@ def train(
                 f"run folder {str(run_dir)!r} holds a run with a different config (differs in {diff[:8]}); "
                 "use another --out, or remove the folder to start over"
             )
+    _check_start_checkpoints(resolved)
     run_dir.mkdir(parents=True, exist_ok=True)
     stored_path.write_text(tomli_w.dumps(resolved))
 

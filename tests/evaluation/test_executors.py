@@ -68,6 +68,9 @@ def test_store_resumes_and_refuses_other_settings(tmp_path):
     assert seen == [3, 4, 5]  # c0..c2 came from the store
     with pytest.raises(ValueError, match="other settings"):
         run_chunks(square, TASKS, workers=0, store=ChunkStore(path, "another"))
+    assert ChunkStore.read(path) == EXPECTED  # reading a finished store needs no settings
+    with pytest.raises(ValueError, match="no such chunk store"):
+        ChunkStore.read(tmp_path / "missing.jsonl")
 
 
 def test_bad_arguments():

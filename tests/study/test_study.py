@@ -174,3 +174,12 @@ def test_quick_waypoint_study_tests_each_mode(tmp_path):
     for key, run in data["runs"].items():
         assert ("test wp+" in run) == key.startswith("uniform/")
     assert "| uniform (wp+) |" in (tmp_path / "curriculum.md").read_text()
+
+
+def test_a_baseline_that_does_not_load_is_refused_before_training(tmp_path):
+    from dataclasses import replace
+
+    study = replace(load_study(STUDY).quick(), baselines=("straight", "../policies/no_such_policy.pt"))
+    with pytest.raises(ValueError, match=r"baselines: '../policies/no_such_policy.pt' does not load"):
+        run_study(study, tmp_path / "out", workers=0, quiet=True)
+    assert not (tmp_path / "out").exists()

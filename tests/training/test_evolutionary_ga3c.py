@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from training_helpers import REPO, write
 
@@ -115,3 +116,12 @@ def test_tiny_fine_tune_advances_ect_and_exports_a_loadable_policy(tmp_path, ga3
     navigator = load(f"wp+{run}")
     assert isinstance(navigator, NavigatorPolicy) and isinstance(navigator.inner, TorchPolicy)
     assert (run / "evaluation.json").exists() and (run / "curriculum.png").stat().st_size > 0
+
+
+def test_a_missing_start_checkpoint_is_refused_before_the_run_folder_is_written(tmp_path):
+    from marl_evo.training import train
+
+    missing = str(tmp_path / "nowhere" / "network_01900000")
+    with pytest.raises(ValueError, match=r"\[actor\] checkpoint = .*nowhere/network_01900000.*\.index not found"):
+        train(_config(tmp_path, missing, num_envs=2), tmp_path / "runs", name="eg3c", quiet=True)
+    assert not (tmp_path / "runs").exists()

@@ -46,3 +46,19 @@ def test_a_waypoint_run_records_its_goal_and_is_finally_evaluated_inside_the_nav
     assert json.loads((run / "evaluation.json").read_text())["policy"].startswith("wp+")
     plain = train(tiny(iterations=1), tmp_path, name="plain", quiet=True, evaluate=False)
     assert "goal" not in torch.load(plain / "policy.pt", weights_only=True)["policy"]
+
+
+def test_a_waypoint_policy_on_its_own_warns(tmp_path):
+    import warnings
+
+    run = train(tiny(iterations=1, goal="waypoint"), tmp_path, name="wp", quiet=True, evaluate=False)
+    for spec in (str(run), str(run / "policy.pt")):
+        with pytest.warns(UserWarning, match=r"trained with the navigator's waypoint as its goal.*use wp\+"):
+            load(spec)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            load(f"wp+{spec}")
+    plain = train(tiny(iterations=1), tmp_path, name="plain", quiet=True, evaluate=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load(str(plain))
