@@ -90,22 +90,37 @@ def _card(name: str, role: str, key: str, data: Mapping[str, Any], test: Mapping
     lines.append("")
     lines.append("## Held-out figures (test sets of the study, never used to choose)")
     lines.append("")
-    lines.append("| set | episodes | success [95%] | reach [95%] | collisions / ep. [95%] | PerfScore [95%] | worst 10% |")
-    lines.append("|---|---|---|---|---|---|---|")
-    chosen = f"{key}@{run['chosen_iteration']}"
-    for s in test[chosen]:
-        f = _figures(_episodes(test, chosen, s), test[chosen][s])
+    lines += held_out_table(test, f"{key}@{run['chosen_iteration']}")
+    lines.append("")
+    lines.append(f"Its counterpart of the same budget and seed: `{other}.pt`. The method-level comparison, over "
+                 "all training seeds, is in `docs/curriculum.md`.")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def held_out_table(test: Mapping[str, Any], key: str) -> list[str]:
+    """Markdown rows of one evaluated policy's figures on every test set, with 95% intervals over episodes."""
+    lines = ["| set | episodes | success [95%] | reach [95%] | collisions / ep. [95%] | PerfScore [95%] | worst 10% |",
+             "|---|---|---|---|---|---|---|"]
+    for s in test[key]:
+        f = _figures(_episodes(test, key, s), test[key][s])
         lines.append(
             f"| {SET_TITLES.get(s, s)} | {f['episodes']} ({f['configs']} configs) | "
             f"{f['success'][0]:.3f} [{f['success'][1]:.3f}, {f['success'][2]:.3f}] | "
             f"{f['reach'][0]:.3f} [{f['reach'][1]:.3f}, {f['reach'][2]:.3f}] | "
             f"{f['collisions'][0]:.2f} [{f['collisions'][1]:.2f}, {f['collisions'][2]:.2f}] | "
             f"{f['perfscore'][0]:.3f} [{f['perfscore'][1]:.3f}, {f['perfscore'][2]:.3f}] | {f['worst10']:.3f} |")
-    lines.append("")
-    lines.append(f"Its counterpart of the same budget and seed: `{other}.pt`. The method-level comparison, over "
-                 "all training seeds, is in `docs/curriculum.md`.")
-    lines.append("")
-    return "\n".join(lines)
+    return lines
+
+
+def read_test(study_out: str | Path) -> dict[str, dict[str, dict[str, list[dict[str, Any]]]]]:
+    """A study folder's test records: ``{policy key: {set: {config key: [episode records]}}}`` (baselines
+    under ``baseline:SPEC``)."""
+    test: dict[str, Any] = {}
+    for k, v in ChunkStore.read(Path(study_out) / "test.jsonl").items():
+        pkey, sname, ckey = k.split("|")
+        test.setdefault(pkey, {}).setdefault(sname, {})[ckey] = v
+    return test
 
 
 def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
@@ -116,11 +131,7 @@ def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
     study_out, dest = Path(study_out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     data = json.loads((study_out / "study.json").read_text())
-    raw = ChunkStore.read(study_out / "test.jsonl")
-    test: dict[str, Any] = {}
-    for k, v in raw.items():
-        pkey, sname, ckey = k.split("|")
-        test.setdefault(pkey, {}).setdefault(sname, {})[ckey] = v
+    test = read_test(study_out)
     picks = choose_shipped(data)
     written: dict[str, Path] = {}
     for role, key in picks.items():
