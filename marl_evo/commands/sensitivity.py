@@ -52,7 +52,36 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from marl_evo.evaluation.sensitivity_compare import compare_markdown, load_result, plot_comparison
+
+    results = [load_result(r) for r in args.results]
+    labels = split_specs(args.labels) if args.labels else None
+    if labels is not None and len(labels) != len(results):
+        raise ValueError(f"--labels: {len(labels)} label(s) for {len(results)} result(s); give one per result")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = compare_markdown(results, labels)
+    (out / "sensitivity-compare.md").write_text(text)
+    png = plot_comparison(results, out / "sensitivity-compare.png", labels)
+    print(text)
+    print(f"wrote {out / 'sensitivity-compare.md'}, {png}")
+    return 0
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    c = subparsers.add_parser(
+        "sensitivity-compare",
+        help="sensitivity rankings of several policies side by side (did training shrink the gaps?)",
+        description="Read the sensitivity.json of two or more `marl-evo sensitivity` runs of the same protocol "
+        "(e.g. the published GA3C-CADRL and its fine-tune) and write OUT/sensitivity-compare.md (each variable's "
+        "gap with its interval and rank per policy, the paper's figure beside them) and a grouped bar chart .png.",
+    )
+    c.add_argument("results", nargs="+", help="sensitivity output folders or their sensitivity.json files")
+    c.add_argument("--out", required=True, help="output folder")
+    c.add_argument("--labels", default=None, help="comma-separated labels, one per result (default: from the specs)")
+    c.set_defaults(func=cmd_compare)
+
     p = subparsers.add_parser(
         "sensitivity",
         help="rank the design variables by how much they change a policy's PerfScore (the paper's table)",
