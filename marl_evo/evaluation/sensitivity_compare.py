@@ -55,10 +55,10 @@ def compare_markdown(results: Sequence[SensitivityResult], labels: Sequence[str]
     lines = [
         "# Sensitivity rankings compared: " + " vs ".join(f"`{r.policy}`" for r in results),
         "",
-        f"The same protocol for each: {p.episodes} episodes per point on {p.maps} maps, seeds {p.seed}.."
+        (f"The same protocol for each: {p.episodes} episodes per point on {p.maps} maps, seeds {p.seed}.."
         f"{p.seed + p.episodes - 1}, {'episodes end at the first collision' if p.end_on_collision else 'episodes go on'}. "
         "Gap: |PerfScore(easiest) - PerfScore(hardest)| with the others moderate [95% interval, paired by seed]; "
-        "rank in brackets. Paper: its table for the published GA3C-CADRL.",
+        "rank in brackets. Paper: its table for the published GA3C-CADRL."),
         "",
     ]
     head = "| variable | " + " | ".join(f"{lab}: gap (rank)" for lab in labels)

@@ -30,7 +30,7 @@ def test_gap_interval_of_a_signed_difference():
 
 def test_table_lists_every_variable_for_every_policy(two_results):
     text = compare_markdown(two_results, ["A", "B"])
-    rows = [line for line in text.splitlines() if line.startswith("| room_number") or line.startswith("| pedestrian_number")]
+    rows = [line for line in text.splitlines() if line.startswith(("| room_number", "| pedestrian_number"))]
     assert len(rows) == 2
     first = two_results[0]
     gap = abs(first["room_number"].difference)
