@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from marl_evo.bench import learning, simulation
+from marl_evo.bench import evaluation, learning, simulation
 
 
 def test_simulation_rows():
@@ -44,3 +44,9 @@ def test_feature_cache_rows_need_a_model_with_features(tmp_path):
     )
     with pytest.raises(ValueError, match="no fixed features"):
         learning.feature_cache_rows(config=config, num_envs=2, steps=2, repeats=1)
+
+
+def test_evaluation_throughput_of_a_policy_and_of_the_navigator():
+    for spec in ("straight", "wp+straight"):
+        eps, n = evaluation.episodes_per_second(spec, 4, 1, num_envs=4, end_on_collision=False)
+        assert n == 4 and eps > 0 and math.isfinite(eps)

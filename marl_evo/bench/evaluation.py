@@ -7,7 +7,8 @@ ends at the goal, the first collision (training-style episodes, the sensitivity 
 150-step limit, and runs in batches of 128 environments on one process with one thread. The paper's
 full protocol, 7 variables x 2 points x 5000 episodes = 70,000 episodes, is extrapolated from the
 measured episodes, for one process and from a local pool of as many processes as this machine has
-CPUs running the 14 ranking points (start-up and warm-up included).
+CPUs running the 14 ranking points (start-up and warm-up included). The hierarchical navigator's
+rows drive the same episodes (to the time limit) straight at its waypoints and straight at the goal.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def episodes_per_second(spec: str, episodes_per_config: int, configs: int, num_e
 
     limit_threads(1)
     cfgs = training_range_configs(configs)
-    policy = _policy(spec, cfgs[0].lidar_beams, cfgs[0].max_neighbours)
+    policy = _policy(spec, cfgs[0])
     run_seeds(cfgs[0], policy, list(range(4)), num_envs=4, map_indices=[0, 1, 2, 3])  # warm-up
     total = 0
     t0 = time.perf_counter()
@@ -84,6 +85,10 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     eps_time, _ = episodes_per_second(spec, per_config // 2, max(1, configs // 2), end_on_collision=False)
     cpus = os.cpu_count() or 1
     pool, pooled = pool_episodes_per_second(spec, 32 if quick else 256, cpus)
+    # the hierarchical navigator's cost: the same episodes driven straight at the waypoint and at the goal
+    nav_episodes, nav_configs = (16, 1) if quick else (64, 3)
+    nav, _ = episodes_per_second("wp+straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
+    plain, _ = episodes_per_second("straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
     return [
         (f"{name} evaluation, training ranges, episodes end at first collision (1 process)", eps, "episodes/s"),
         (f"{name} evaluation, training ranges, episodes go on to the time limit (1 process)", eps_time, "episodes/s"),
@@ -93,4 +98,8 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
          PAPER_EPISODES / eps / 60, "min"),
         (f"paper protocol 7 x 2 x 5000 episodes, pool of {cpus} (extrapolated from {pooled} measured episodes)",
          PAPER_EPISODES / pool / 60, "min"),
+        ("hierarchical navigator wp+straight (global plan + gap waypoints), training ranges, to the time limit, "
+         "16 envs (1 process)", nav, "episodes/s"),
+        ("straight alone on the same episodes", plain, "episodes/s"),
+        ("navigator's cost: straight / wp+straight episodes/s", plain / nav, "x"),
     ]
