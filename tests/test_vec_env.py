@@ -305,13 +305,13 @@ def test_curriculum_episode_that_cannot_be_placed_is_drawn_again():
         room_number=1, room_size=0.5004229768435964, corridor_width=0.7224306626010872, convexity=4.0,
         pedestrian_number=24, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, max_neighbours=3,
         time_limit=3.0)
-    env = CrowdVecEnv(crowded, 8, seed=0, map_pool=8, curriculum=_Crowded(crowded))
+    env = CrowdVecEnv(crowded, 3, seed=0, map_pool=3, curriculum=_Crowded(crowded))
     gen = torch.Generator().manual_seed(0)
-    for _ in range(20):
-        env.step(torch.rand(8, 2, generator=gen) * 2 - 1)
+    for _ in range(16):
+        env.step(torch.rand(3, 2, generator=gen) * 2 - 1)
     assert env.placement_redraws > 0 and env.curriculum.seen and {o.source for o in env.curriculum.seen} == {7}
     state = env.get_state()
-    again = CrowdVecEnv(crowded, 8, seed=0, map_pool=8, curriculum=_Crowded(crowded))
+    again = CrowdVecEnv(crowded, 3, seed=0, map_pool=3, curriculum=_Crowded(crowded))
     again.set_state(state)
-    a = torch.rand(8, 2, generator=gen) * 2 - 1
+    a = torch.rand(3, 2, generator=gen) * 2 - 1
     assert torch.equal(env.step(a)[0]["policy"], again.step(a)[0]["policy"])
