@@ -29,6 +29,29 @@ def _label(spec: str) -> str:
     return prefix + (Path(spec).stem if "/" in spec or spec.endswith(".pt") else spec)
 
 
+def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
+    """The table's last row: each policy's success over all runs of all cells [95% Wilson], its
+    collisions per the paper's run count, and the mean of the paper's figures."""
+    from marl_evo.evaluation.rollout import wilson_interval
+
+    per, rows = result["paper_runs"], result["rows"]
+    cells = ["**all**"] + ([""] if multi_goal else []) + [""]
+    for s in result["policies"]:
+        k = sum(r["policies"][s]["summary"]["success"]["count"] for r in rows)
+        n = sum(r["policies"][s]["summary"]["runs"] for r in rows)
+        c = sum(r["policies"][s]["summary"]["collisions_total"] for r in rows)
+        low, high = wilson_interval(k, n)
+        cells.append(f"**{100 * k / n:.0f}%** [{100 * low:.0f}-{100 * high:.0f}] / {c} ({c * per / n:.1f} per {per})")
+    for i in range(len(result["paper_methods"])):
+        values = [r["paper"][i] for r in rows if r.get("paper") and i < len(r["paper"]) and r["paper"][i] is not None]
+        if not values:
+            cells.append("-")
+            continue
+        mean = sum(values) / len(values)
+        cells.append(f"{mean:.1f}" if result["metric"] == "collisions" else f"{100 * mean:.0f}%")
+    return cells
+
+
 def to_markdown(result: dict[str, Any]) -> str:
     """Our table (success with 95% intervals, collisions) and the paper's figures beside it."""
     specs = result["policies"]
@@ -58,8 +81,11 @@ def to_markdown(result: dict[str, Any]) -> str:
                 text += f" / {papers_c[i]}"
             cells.append(text)
         lines.append("| " + " | ".join(cells) + " |")
+    if len(rows) > 1:
+        lines.append("| " + " | ".join(_pooled_row(result, multi_goal)) + " |")
     note = (f"Collisions: contact events with walls or agents, summed over the runs (and scaled to the "
-            f"paper's {per} runs). Success: the goal within the time limit without a collision.")
+            f"paper's {per} runs). Success: the goal within the time limit without a collision. All: every "
+            "run of every cell pooled (the paper's column: the mean of its cells).")
     lines += ["", note]
     return "\n".join(lines) + "\n"
 

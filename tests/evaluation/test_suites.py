@@ -61,6 +61,13 @@ def test_fixed_goals_keep_start_and_goal_across_runs():
     rows = result["rows"]
     assert [r["goal"] for r in rows] == [0, 1, 2]
     assert all(r["paper"] and len(r["paper"]) == 4 for r in rows)
+    from marl_evo.commands.experiment import to_markdown
+
+    pooled = to_markdown(result).splitlines()[-3]  # all runs of the three goals, the paper's mean beside them
+    k = sum(r["policies"]["wp+mpc"]["summary"]["success"]["count"] for r in rows)
+    assert pooled.startswith("| **all** |") and f"**{100 * k / 6:.0f}%**" in pooled
+    papers = [sum(r["paper"][m] for r in rows) / 3 for m in range(4)]
+    assert pooled.endswith(" | ".join(f"{100 * v:.0f}%" for v in papers) + " |")
 
 
 def test_experiment_quick_writes_the_tables(tmp_path, capsys):
