@@ -107,6 +107,19 @@ def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any]
     }
 
 
+def baseline_label(spec: str) -> str:
+    """A short row label for a baseline spec: the navigator prefix kept, a policy file by its name, the
+    published GA3C-CADRL by its checkpoint's name."""
+    from marl_evo.policies.registry import split_navigator
+
+    prefix, inner = split_navigator(spec)
+    if inner.startswith("ga3c-cadrl:"):
+        inner = f"GA3C-CADRL ({Path(inner.split(':', 1)[1]).name})"
+    elif inner.endswith(".pt"):
+        inner = Path(inner).stem
+    return prefix + inner
+
+
 def _cell(d: Mapping[str, Any], digits: int = 2) -> str:
     if d["low"] == d["high"]:
         return f"{d['mean']:.{digits}f}"
@@ -136,7 +149,7 @@ def to_markdown(data: Mapping[str, Any], figure: str = "curves.png") -> str:
         for name, per_set in data["methods"].items():
             lines.append(f"| {name} | " + " | ".join(_cell(per_set[s][m]) for m, _ in METRICS) + " |")
         for label, per_set in data["baselines"].items():
-            lines.append(f"| {Path(label).stem if label.endswith('.pt') else label} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
+            lines.append(f"| {baseline_label(label)} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
         lines.append("")
     lines.append("### Training runs")
     lines.append("")
