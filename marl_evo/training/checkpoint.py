@@ -238,6 +238,10 @@ def export_policy(run_dir: str | Path, iteration: int | None = None, out: str | 
     data = read_checkpoint(found[it])
     meta = dict(data["infos"]["policy"])
     meta["trained_iterations"] = it + 1
+    actor = dict(meta.get("actor", {}))
+    if actor.get("checkpoint"):  # the start weights' name, not this machine's path (the file holds the weights)
+        actor["checkpoint"] = Path(str(actor["checkpoint"])).name
+        meta["actor"] = actor
     out = Path(out) if out is not None else run_dir / "policy.pt"
     tmp = out.with_name(out.name + ".tmp")
     torch.save({"policy": meta, "actor_state_dict": data["actor_state_dict"]}, tmp)

@@ -116,6 +116,9 @@ def test_tiny_fine_tune_advances_ect_and_exports_a_loadable_policy(tmp_path, ga3
     navigator = load(f"wp+{run}")
     assert isinstance(navigator, NavigatorPolicy) and isinstance(navigator.inner, TorchPolicy)
     assert (run / "evaluation.json").exists() and (run / "curriculum.png").stat().st_size > 0
+    # the exported file names its start weights, not this machine's path to them
+    meta = torch.load(run / "policy.pt", weights_only=True)["policy"]
+    assert meta["actor"]["checkpoint"] == Path(ga3c_prefix).name
 
 
 def test_a_missing_start_checkpoint_is_refused_before_the_run_folder_is_written(tmp_path):
