@@ -26,6 +26,7 @@ __all__ = [
     "CheckpointError",
     "TensorEntry",
     "crc32c",
+    "index_path",
     "read_tf_checkpoint",
     "read_tf_checkpoint_index",
 ]
@@ -312,12 +313,13 @@ def _read_table(path: Path) -> list[tuple[bytes, bytes]]:
     return entries
 
 
-def _index_path(prefix: str | Path) -> Path:
+def index_path(prefix: str | Path) -> Path:
+    """The index file of the checkpoint ``prefix`` (``PREFIX.index``): a checkpoint exists if it does."""
     return Path(str(prefix) + ".index")
 
 
 def _read_index(prefix: str | Path) -> tuple[dict[str, TensorEntry], int, bool]:
-    path = _index_path(prefix)
+    path = index_path(prefix)
     where = str(path)
     num_shards, big_endian = 1, False
     entries: dict[str, TensorEntry] = {}
@@ -358,7 +360,7 @@ def read_tf_checkpoint(
         wanted = list(names)
         missing = [n for n in wanted if n not in entries]
         if missing:
-            raise CheckpointError(f"{_index_path(prefix)}: no tensor named {missing[0]!r} in the checkpoint")
+            raise CheckpointError(f"{index_path(prefix)}: no tensor named {missing[0]!r} in the checkpoint")
     shards: dict[int, tuple[Path, memoryview]] = {}
     out: dict[str, np.ndarray] = {}
     for name in wanted:
@@ -366,11 +368,11 @@ def read_tf_checkpoint(
         dtype = e.numpy_dtype
         if e.has_slices:
             raise CheckpointError(
-                f"{_index_path(prefix)}: tensor {name!r} is stored in slices; not supported"
+                f"{index_path(prefix)}: tensor {name!r} is stored in slices; not supported"
             )
         if dtype is None:
             raise CheckpointError(
-                f"{_index_path(prefix)}: tensor {name!r} has unsupported dtype enum {e.dtype}"
+                f"{index_path(prefix)}: tensor {name!r} has unsupported dtype enum {e.dtype}"
             )
         if e.shard_id not in shards:
             path = Path(f"{prefix}.data-{e.shard_id:05d}-of-{num_shards:05d}")
@@ -382,7 +384,7 @@ def read_tf_checkpoint(
         count = int(np.prod(e.shape, dtype=np.int64))
         if count * dtype.itemsize != e.size:
             raise CheckpointError(
-                f"{_index_path(prefix)}: tensor {name!r} has {e.size} bytes but shape {list(e.shape)} "
+                f"{index_path(prefix)}: tensor {name!r} has {e.size} bytes but shape {list(e.shape)} "
                 f"of {dtype} needs {count * dtype.itemsize}"
             )
         if e.offset < 0 or e.offset + e.size > len(data):

@@ -64,9 +64,11 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
 def _check_start_checkpoints(resolved: Mapping[str, Any]) -> None:
     """A model's start checkpoint (a TensorFlow prefix: PATH.index beside it) must exist before the run
     folder is written, so a missing one leaves nothing behind."""
+    from marl_evo.policies.tf_checkpoint import index_path
+
     for name in ("actor", "critic"):
         prefix = resolved.get(name, {}).get("checkpoint")
-        if prefix and not Path(str(prefix) + ".index").is_file():
+        if prefix and not index_path(prefix).is_file():
             raise ValueError(
                 f"[{name}] checkpoint = {prefix!r}: no checkpoint there ({prefix}.index not found); the published "
                 "GA3C-CADRL network is read from shared/ga3c_cadrl/network_01900000 beside the repository")
