@@ -6,7 +6,7 @@ data (wall segments, obstacles, occupancy and clearance grids, path graphs) is c
 use and cached.
 
 Exact queries (``distance_to_walls``, ``is_free``, ``segment_is_free``) work on the wall segments
-with vectorised numpy. Grid queries (``sample_free``'s proposals, ``shortest_path``,
+with the compiled kernels of `marl_evo.maps.kernels`. Grid queries (``sample_free``'s proposals, ``shortest_path``,
 ``is_connected``, ``longest_shortest_path``) work on a grid of ``grid_resolution`` metres (0.1 m
 unless the map is very large): a cell counts as free with clearance c when its centre lies in the
 free space eroded by c (`Map.eroded`, rasterised by an even-odd scanline fill), that is when the
@@ -22,95 +22,20 @@ from typing import Any
 
 import numpy as np
 import shapely
-from numba import njit
 from shapely.geometry import MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
+from marl_evo.maps.kernels import nearest_segment_distance, segments_clear
+
 _MAX_GRID_CELLS_PER_SIDE = 1024
-_PAIR_BUDGET = 1 << 21  # points x segments evaluated at once (memory bound for the distance kernels)
 _ARC_SEGMENTS = 16  # segments per quarter circle in erosions
 _ARC_COS = math.cos(
     math.pi / (4 * _ARC_SEGMENTS)
 )  # chord-to-arc ratio: eroding by c / cos stays conservative
 
 
-# ---------------------------------------------------------------------------------------------
-# vectorised geometry kernels
-# ---------------------------------------------------------------------------------------------
-
-
 _PROPOSAL_STEP = 0.05
 """Clearances of sampling proposals are rounded down to this step [m]."""
-
-def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distances [n, K] from points [n, 2] to segments [K, 4] (x1, y1, x2, y2)."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
-    ax, ay = s[:, 0], s[:, 1]
-    dx, dy = s[:, 2] - ax, s[:, 3] - ay
-    len2 = dx * dx + dy * dy
-    inv = np.where(len2 > 0.0, 1.0 / np.where(len2 > 0.0, len2, 1.0), 0.0)
-    px = p[:, 0:1] - ax
-    py = p[:, 1:2] - ay
-    t = np.clip((px * dx + py * dy) * inv, 0.0, 1.0)
-    ex = px - t * dx
-    ey = py - t * dy
-    return np.sqrt(ex * ex + ey * ey)
-
-
-@njit(cache=True, error_model="numpy")
-def _nearest_segment_distance(points, segments):  # pragma: no cover - compiled
-    """min over segments of `point_segment_distance` [n], with the same floating-point operations."""
-    n, k = len(points), len(segments)
-    out = np.full(n, np.inf)
-    for j in range(k):
-        ax, ay = segments[j, 0], segments[j, 1]
-        dx, dy = segments[j, 2] - ax, segments[j, 3] - ay
-        len2 = dx * dx + dy * dy
-        inv = 1.0 / len2 if len2 > 0.0 else 0.0
-        for i in range(n):
-            px = points[i, 0] - ax
-            py = points[i, 1] - ay
-            t = min(max((px * dx + py * dy) * inv, 0.0), 1.0)
-            ex = px - t * dx
-            ey = py - t * dy
-            d = math.sqrt(ex * ex + ey * ey)
-            if d < out[i]:
-                out[i] = d
-    return out
-
-
-def segment_segment_distance(a: np.ndarray, b: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distances [m, K] between segments a[m]->b[m] and segments [K, 4] (0 where they intersect)."""
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 2)
-    b = np.asarray(b, dtype=np.float64).reshape(-1, 2)
-    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
-    c, d = s[:, 0:2], s[:, 2:4]
-    own = np.concatenate([a, b], axis=1)
-    dist = np.minimum(point_segment_distance(a, s), point_segment_distance(b, s))
-    dist = np.minimum(dist, point_segment_distance(c, own).T)
-    dist = np.minimum(dist, point_segment_distance(d, own).T)
-
-    def cross(ox, oy, ux, uy, vx, vy):
-        return (ux - ox) * (vy - oy) - (uy - oy) * (vx - ox)
-
-    ax_, ay_ = a[:, 0:1], a[:, 1:2]
-    bx_, by_ = b[:, 0:1], b[:, 1:2]
-    cx, cy, dx, dy = c[:, 0], c[:, 1], d[:, 0], d[:, 1]
-    o1 = cross(ax_, ay_, bx_, by_, cx, cy)
-    o2 = cross(ax_, ay_, bx_, by_, dx, dy)
-    o3 = cross(cx, cy, dx, dy, ax_, ay_)
-    o4 = cross(cx, cy, dx, dy, bx_, by_)
-    crossing = (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
-    dist[crossing] = 0.0
-    return dist
-
-
-def _chunks(n: int, k: int):
-    step = max(1, _PAIR_BUDGET // max(k, 1))
-    for start in range(0, n, step):
-        yield slice(start, min(n, start + step))
-
 
 def _ring_edges(coords: np.ndarray) -> np.ndarray:
     """Edges [k, 4] of a closed ring with repeated and collinear vertices merged away."""
@@ -354,7 +279,7 @@ class Map:
         walls = self.walls
         if len(walls) == 0:
             return np.full(len(p), np.inf)
-        return _nearest_segment_distance(p, np.ascontiguousarray(walls, dtype=np.float64))
+        return nearest_segment_distance(p, np.ascontiguousarray(walls, dtype=np.float64))
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """bool [n]: the point lies in the interior of free space."""
@@ -385,11 +310,7 @@ class Map:
         ok = self.contains(a2)
         if ok.any():
             idx = np.flatnonzero(ok)
-            walls = self.walls
-            dist = np.empty(len(idx))
-            for sl in _chunks(len(idx), len(walls)):
-                dist[sl] = segment_segment_distance(a2[idx[sl]], b2[idx[sl]], walls).min(axis=1)
-            ok[idx] = (dist >= clearance) & (dist > 0.0)
+            ok[idx] = segments_clear(a2[idx], b2[idx], self.walls, clearance)
         return bool(ok[0]) if single else ok
 
     # --- grids -------------------------------------------------------------------------------
