@@ -3,7 +3,9 @@
 Writes OUT/NAME.json (every cell, every run), OUT/NAME.md (our table with the paper's figures beside
 it), OUT/NAME.png (ours beside the paper's) and OUT/NAME-examples.png (one run per cell: walls, the
 robot's path, its waypoints, the pedestrians' trails); with ``--gif`` also OUT/NAME-ROW-CELL.gif, an
-animation of that run per cell (marl_evo.render.episode).
+animation of that run per cell (marl_evo.render.episode). Every finished (cell, policy) is kept in
+OUT/NAME-runs.jsonl as it completes: run again with the same OUT and it resumes, or adds policies to
+the table while the others' results are read back.
 """
 
 from __future__ import annotations
@@ -87,6 +89,8 @@ def to_markdown(result: dict[str, Any]) -> str:
             f"paper's {per} runs). Success: the goal within the time limit without a collision. All: every "
             "run of every cell pooled (the paper's column: the mean of its cells).")
     lines += ["", note]
+    walls = [(s, sum(r["policies"][s].get("wall_time_s", 0.0) for r in rows)) for s in specs]
+    lines += ["", "Wall time per policy [s]: " + ", ".join(f"{_label(s)} {w:.1f}" for s, w in walls)]
     return "\n".join(lines) + "\n"
 
 
@@ -198,7 +202,8 @@ def _plain(result: dict[str, Any]) -> dict[str, Any]:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     from marl_evo.evaluation.report import write_report_files
-    from marl_evo.evaluation.suites import load_suite, run_suite
+    from marl_evo.evaluation.suites import load_suite, run_suite, suite_fingerprint
+    from marl_evo.executors import ChunkStore
     from marl_evo.threads import limit_threads
 
     limit_threads(args.threads)
@@ -207,8 +212,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     shown = next((s for s in specs if s.startswith("wp+")), specs[0])
+    store = ChunkStore(out / f"{suite.name}-runs.jsonl", suite_fingerprint(suite, quick=args.quick, num_envs=args.num_envs))
     result = run_suite(suite, specs, quick=args.quick, num_envs=args.num_envs,
-                       progress=None if args.no_progress else print, gif_spec=shown if args.gif else None)
+                       progress=None if args.no_progress else print, gif_spec=shown if args.gif else None, store=store)
     result["wall_time_s"] = round(time.perf_counter() - t0, 1)
     markdown = to_markdown(result)
     paths = write_report_files(out, suite.name, json.dumps(_plain(result), indent=1), markdown,
@@ -228,7 +234,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="run one of the paper's experiment suites (static, dynamic, complex) for policy specs",
         description="The paper's static (longest paths in 10 room maps), dynamic (an empty room with 20, 30, 40 "
         "pedestrians) or complex (campus, forest, two room maps, an irregular room; three goals each) suite, "
-        "from envs/suites/NAME.toml or a suite TOML path. Writes OUT/NAME.json, .md, .png and NAME-examples.png.",
+        "from envs/suites/NAME.toml or a suite TOML path. Writes OUT/NAME.json, .md, .png and NAME-examples.png. "
+        "Each finished (cell, policy) is saved in OUT/NAME-runs.jsonl: the same command again resumes, and more "
+        "--policies with the same OUT run only the new ones.",
     )
     p.add_argument("suite", help="static, dynamic, complex, or the path of a suite TOML")
     p.add_argument("--policies", default=None,

@@ -17,12 +17,20 @@ Where a path cannot be walked in the suite's time limit at the robot's speed, th
 ``time_factor`` x path length / speed (reported per cell). Collisions are events (entering contact with
 a wall or another agent), counted and going on, as in every evaluation; close calls are entering
 within the PerfScore distance (0.3 m) of another agent, the paper's "too close" count.
+
+With a `ChunkStore`, every finished (cell, goal, policy) is saved as it completes (its runs, summary and
+example run) and found there again by a later run with the same suite, run count and batch size: an
+interrupted experiment resumes, and a policy added to an experiment runs alone while the others' results
+are read back. A policy is known by its spec and the bytes of the files it names, so a retrained
+checkpoint runs again.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
+import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -32,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from marl_evo.config import EnvConfig
+from marl_evo.executors import ChunkStore, fingerprint
 from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
 from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
@@ -39,7 +48,7 @@ from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_s
 from marl_evo.world.state import ROBOT
 from marl_evo.world.stepping_out import hidden_stream, hide_walkers
 
-__all__ = ["SUITE_NAMES", "Suite", "SuiteCell", "load_suite", "run_suite", "suite_path"]
+__all__ = ["SUITE_NAMES", "Suite", "SuiteCell", "load_suite", "run_suite", "suite_fingerprint", "suite_path"]
 
 SUITE_NAMES = ("static", "dynamic", "complex")
 _STARTS = ("longest", "config", "fixed")
@@ -279,33 +288,99 @@ def _summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
+def suite_fingerprint(suite: Suite, *, quick: bool = False, num_envs: int = 16) -> str:
+    """What a suite's stored results were computed for: every field of the suite (its cells' configs
+    included), quick or full, and the batch size."""
+    return fingerprint({"format": _RESULT_FORMAT, "suite": repr(suite), "quick": bool(quick), "num_envs": int(num_envs)})
+
+
+_RESULT_FORMAT = 1
+_SPEC_PREFIXES = ("wp+", "walls+", "ga3c-cadrl:")
+
+
+def _spec_digest(spec: str) -> str:
+    """A hash of the files a policy spec names (a checkpoint, a network prefix's files, a run folder's
+    files by name, size and time); empty for scripted policies."""
+    name = spec.strip()
+    while name.startswith(_SPEC_PREFIXES):
+        name = name[len(next(p for p in _SPEC_PREFIXES if name.startswith(p))):].strip()
+    path = Path(name)
+    h = hashlib.sha256()
+    if path.is_file():
+        h.update(path.read_bytes())
+    elif path.is_dir():
+        for f in sorted(q for q in path.rglob("*") if q.is_file()):
+            st = f.stat()
+            h.update(f"{f.relative_to(path)}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    else:
+        files = sorted(q for q in path.parent.glob(path.name + ".*") if q.is_file()) if path.name else []
+        if not files:
+            return ""
+        for f in files:
+            h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _example_to_json(example: Mapping[str, Any]) -> dict[str, Any]:
+    return {"walls": np.asarray(example["walls"]).tolist(), "start": np.asarray(example["start"]).tolist(),
+            "goal": np.asarray(example["goal"]).tolist(), "robot": np.asarray(example["robot"]).tolist(),
+            "others": [np.asarray(o).tolist() for o in example["others"]],
+            "waypoints": [np.asarray(w).tolist() for w in example["waypoints"]]}
+
+
+def _example_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {"walls": np.asarray(data["walls"], float).reshape(-1, 4), "start": np.asarray(data["start"], float),
+            "goal": np.asarray(data["goal"], float), "robot": np.asarray(data["robot"], float).reshape(-1, 2),
+            "others": [np.asarray(o, float).reshape(-1, 2) for o in data["others"]],
+            "waypoints": [np.asarray(w, float) for w in data["waypoints"]], "recorder": None}
+
+
 def run_suite(
     suite: Suite, policies: Sequence[str], *, quick: bool = False, num_envs: int = 16,
     progress: Callable[[str], None] | None = None, gif_spec: str | None = None, gif_size: int = 360,
+    store: ChunkStore | None = None,
 ) -> dict[str, Any]:
     """Every policy spec on every cell (and goal) of the suite: per-cell summaries, per-run outcomes and
-    one example run per cell for each policy. ``quick``: 2 runs of the first cell only (a smoke run).
-    ``gif_spec``: that policy's example runs also keep an `EpisodeRecorder` (``example["recorder"]``)."""
+    one example run per cell for each policy, and each policy's wall time per cell. ``quick``: 2 runs of the first cell only (a smoke run).
+    ``gif_spec``: that policy's example runs also keep an `EpisodeRecorder` (``example["recorder"]``; it
+    is always run, not read back). ``store``: finished (cell, goal, policy) results are saved there
+    and those already there are read back (see the module docstring; its fingerprint should be
+    `suite_fingerprint` of the same arguments)."""
     runs = 2 if quick else suite.runs
     cells = suite.cells[:1] if quick else suite.cells
     specs = list(policies)
     if not specs:
         raise ValueError("run_suite: no policy specs")
     loaded = {spec: load(spec, cells[0].config) for spec in specs}  # bad specs fail before any work
+    digests = {spec: _spec_digest(spec) for spec in specs}
+    done = store.load() if store is not None else {}
     tasks = _tasks(suite, runs, cells)
     rows = []
     for task in tasks:
         row = {"cell": task.cell.name, "goal": task.goal, "time_limit": task.config.time_limit,
                "path_length": task.path_length, "pedestrians_left_out": task.dropped, "policies": {}}
         for spec in specs:
-            outcomes, example = _run(loaded[spec], task.config, task.scenarios, num_envs, record=0,
-                                     gif_size=gif_size if spec == gif_spec else None)
-            row["policies"][spec] = {"summary": _summary(outcomes), "runs": outcomes, "example": example}
+            key = f"{task.cell.name}|goal {task.goal}|{spec}|{digests[spec]}"
+            saved = done.get(key) if spec != gif_spec else None
+            if saved is not None:
+                row["policies"][spec] = {"summary": saved["summary"], "runs": saved["runs"],
+                                         "wall_time_s": saved["wall_time_s"],
+                                         "example": _example_from_json(saved["example"])}
+            else:
+                t0 = time.perf_counter()
+                outcomes, example = _run(loaded[spec], task.config, task.scenarios, num_envs, record=0,
+                                         gif_size=gif_size if spec == gif_spec else None)
+                wall = round(time.perf_counter() - t0, 2)
+                row["policies"][spec] = {"summary": _summary(outcomes), "runs": outcomes, "wall_time_s": wall,
+                                         "example": example}
+                if store is not None:
+                    store.save(key, {"summary": row["policies"][spec]["summary"], "runs": outcomes,
+                                     "wall_time_s": wall, "example": _example_to_json(example)})
             if progress is not None:
                 s = row["policies"][spec]["summary"]
                 goal = f" goal {task.goal + 1}" if suite.start == "fixed" else ""
                 progress(f"{suite.name}: {task.cell.name}{goal}: {spec}: success {s['success']['rate']:.0%}, "
-                         f"collisions {s['collisions_total']}")
+                         f"collisions {s['collisions_total']}" + (" (saved earlier)" if saved is not None else ""))
         paper = task.cell.paper[task.goal] if suite.goals > 1 and task.cell.paper else task.cell.paper
         paper_c = task.cell.paper_collisions[task.goal] if task.cell.paper_collisions else ()
         row["paper"] = list(paper) if isinstance(paper, (list, tuple)) else paper

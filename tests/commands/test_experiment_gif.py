@@ -2,32 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from PIL import Image
 
 from marl_evo.cli import main
 from marl_evo.evaluation.suites import load_suite, run_suite
 
-TINY = """
-name = "tiny"
-metric = "success"
-runs = 2
-seed = 0
-start = "config"
-time_limit = 4.0
-paper_methods = ["X"]
-
-[base]
-map_family = "empty"
-arena_size = 6.0
-room_number = 0
-pedestrian_number = 2
-goal_distance_min = 2.0
-goal_distance_max = 3.0
-
-[[cells]]
-name = "Two walkers"
-paper = [0.5]
-"""
+TINY = (Path(__file__).parents[1] / "data" / "tiny_suite.toml").read_text()
 
 
 def test_experiment_gif_writes_one_animation_per_cell(tmp_path, capsys):

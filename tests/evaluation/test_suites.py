@@ -63,7 +63,7 @@ def test_fixed_goals_keep_start_and_goal_across_runs():
     assert all(r["paper"] and len(r["paper"]) == 4 for r in rows)
     from marl_evo.commands.experiment import to_markdown
 
-    pooled = to_markdown(result).splitlines()[-3]  # all runs of the three goals, the paper's mean beside them
+    pooled = next(line for line in to_markdown(result).splitlines() if line.startswith("| **all**"))  # all runs of the three goals, the paper's mean beside them
     k = sum(r["policies"]["wp+mpc"]["summary"]["success"]["count"] for r in rows)
     assert pooled.startswith("| **all** |") and f"**{100 * k / 6:.0f}%**" in pooled
     papers = [sum(r["paper"][m] for r in rows) / 3 for m in range(4)]
