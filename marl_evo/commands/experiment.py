@@ -17,18 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.commands.common import split_specs
+from marl_evo.policies.registry import spec_label
 
 DEFAULT_POLICIES = ("straight", "wp+straight", "mpc", "wp+mpc")
-
-
-def _label(spec: str) -> str:
-    prefix = ""
-    while spec.startswith(("wp+", "walls+")):
-        head = "wp+" if spec.startswith("wp+") else "walls+"
-        prefix, spec = prefix + head, spec[len(head):]
-    if spec.startswith("ga3c-cadrl:"):
-        return prefix + "GA3C-CADRL"
-    return prefix + (Path(spec).stem if "/" in spec or spec.endswith(".pt") else spec)
 
 
 def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
@@ -62,7 +53,7 @@ def to_markdown(result: dict[str, Any]) -> str:
     rows = result["rows"]
     multi_goal = len({r["goal"] for r in rows}) > 1
     head = ["cell"] + (["goal"] if multi_goal else []) + ["time limit [s]"]
-    head += [f"{_label(s)}: success / collisions" for s in specs] + [f"paper {m}" for m in paper]
+    head += [f"{spec_label(s)}: success / collisions" for s in specs] + [f"paper {m}" for m in paper]
     title = (f"# {result['suite']} suite: {result['runs']} runs per cell (seeds {result['seed']}.."
              f"{result['seed'] + result['runs'] - 1})")
     lines = [title, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -90,7 +81,7 @@ def to_markdown(result: dict[str, Any]) -> str:
             "run of every cell pooled (the paper's column: the mean of its cells).")
     lines += ["", note]
     walls = [(s, sum(r["policies"][s].get("wall_time_s", 0.0) for r in rows)) for s in specs]
-    lines += ["", "Wall time per policy [s]: " + ", ".join(f"{_label(s)} {w:.1f}" for s, w in walls)]
+    lines += ["", "Wall time per policy [s]: " + ", ".join(f"{spec_label(s)} {w:.1f}" for s, w in walls)]
     return "\n".join(lines) + "\n"
 
 
@@ -116,7 +107,7 @@ def plot(result: dict[str, Any], path: Path) -> None:
     for i, s in enumerate(specs):
         v = [r["policies"][s]["summary"]["collisions_total"] * per / r["policies"][s]["summary"]["runs"] if collisions
              else r["policies"][s]["summary"]["success"]["rate"] for r in rows]
-        ax.bar(x + (i - n / 2 + 0.5) * width, v, width, label=_label(s))
+        ax.bar(x + (i - n / 2 + 0.5) * width, v, width, label=spec_label(s))
     for j, m in enumerate(paper):
         v = []
         for r in rows:
@@ -166,7 +157,7 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
         ax.set_title(f"{r['cell']}" + (f" g{r['goal'] + 1}" if result["start"] == "fixed" else "")
                      + (" (reached)" if outcome["reached"] else " (not reached)"), fontsize=7)
         ax.set_aspect("equal")
-    fig.suptitle(f"{result['suite']} suite, {_label(spec)}: run 1 of each cell", fontsize=9)
+    fig.suptitle(f"{result['suite']} suite, {spec_label(spec)}: run 1 of each cell", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
 

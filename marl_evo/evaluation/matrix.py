@@ -25,7 +25,7 @@ from marl_evo.config import EnvConfig, paper_ranges
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import summarize
-from marl_evo.policies.registry import split_navigator
+from marl_evo.policies.registry import spec_label
 
 __all__ = ["MIX", "MatrixResult", "label", "run_matrix", "write_report"]
 
@@ -34,19 +34,8 @@ MIX = "mix"
 
 
 def label(spec: str | None) -> str:
-    """A short name for a policy spec (the checkpoint's folder or file name for paths); the navigator's
-    ``wp+`` / ``wp+walls+`` prefix is kept, so a wrapped policy's row differs from the policy's own."""
-    if spec is None:
-        return MIX
-    prefix, inner = split_navigator(spec)
-    if prefix:
-        return prefix + label(inner)
-    if spec.startswith("ga3c-cadrl:"):
-        return "ga3c-cadrl"
-    if "/" in spec or spec.endswith(".pt"):
-        p = Path(spec)
-        return p.stem if p.suffix == ".pt" and p.stem != "policy" else p.parent.name if p.suffix else p.name
-    return spec
+    """A short name for a policy spec (`spec_label`), or the mixed-crowd column's name for None."""
+    return MIX if spec is None else spec_label(spec)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from marl_evo.config import DESIGN_VARIABLES, EnvConfig, VariableRanges, paper_r
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import EpisodeRecord, mean_interval, wilson_interval
-from marl_evo.policies.registry import split_navigator
+from marl_evo.policies.registry import spec_label
 
 __all__ = [
     "PAPER_RANKING",
@@ -356,15 +356,6 @@ def _fmt(v: float, digits: int = 3) -> str:
     return f"{v:.{digits}f}"
 
 
-def _short(spec: str) -> str:
-    prefix, inner = split_navigator(spec)
-    if prefix:
-        return prefix + _short(inner)
-    if spec.startswith("ga3c-cadrl:"):
-        return f"GA3C-CADRL ({Path(spec[len('ga3c-cadrl:'):]).name})"
-    return Path(spec).name if "/" in spec else spec
-
-
 def _value(v: float) -> str:
     return "inf" if math.isinf(v) else f"{v:g}"
 
@@ -459,7 +450,7 @@ def plot(result: SensitivityResult, path: str | Path) -> Path:
     for extra in list(axes.flat)[n:]:
         extra.axis("off")
     p = result.protocol
-    fig.suptitle(f"PerfScore of {_short(result.policy)} per design variable (others moderate; {p.episodes} episodes "
+    fig.suptitle(f"PerfScore of {spec_label(result.policy, checkpoint=True)} per design variable (others moderate; {p.episodes} episodes "
                  f"on {p.maps} maps per point, 95% intervals)", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

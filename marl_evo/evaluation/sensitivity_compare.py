@@ -14,7 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from marl_evo.evaluation.report import save_figure
-from marl_evo.evaluation.sensitivity import PAPER_RANKING, SensitivityResult, _fmt, _short
+from marl_evo.evaluation.sensitivity import PAPER_RANKING, SensitivityResult, _fmt
+from marl_evo.policies.registry import spec_label
 
 __all__ = ["compare_markdown", "load_result", "plot_comparison"]
 
@@ -50,7 +51,7 @@ def compare_markdown(results: Sequence[SensitivityResult], labels: Sequence[str]
     if len(results) < 2:
         raise ValueError("compare at least two sensitivity results")
     _check_same_protocol(results)
-    labels = list(labels) if labels else [_short(r.policy) for r in results]
+    labels = list(labels) if labels else [spec_label(r.policy, checkpoint=True) for r in results]
     p = results[0].protocol
     lines = [
         "# Sensitivity rankings compared: " + " vs ".join(f"`{r.policy}`" for r in results),
@@ -89,7 +90,7 @@ def plot_comparison(results: Sequence[SensitivityResult], path: str | Path, labe
     import numpy as np
 
     _check_same_protocol(results)
-    labels = list(labels) if labels else [_short(r.policy) for r in results]
+    labels = list(labels) if labels else [spec_label(r.policy, checkpoint=True) for r in results]
     names = [name for name, _ in results[0].ranking]
     width = 0.8 / (len(results) + 1)
     x = np.arange(len(names))

@@ -40,6 +40,7 @@ from marl_evo.sensors.observation import observation_size
 
 __all__ = [
     "NAVIGATOR_PREFIX",
+    "spec_label",
     "split_navigator",
     "POLICY_FORMAT",
     "GA3CPolicy",
@@ -225,6 +226,23 @@ def split_navigator(spec: str) -> tuple[str, str]:
         return NAVIGATOR_PREFIX + WALLS_OPTION, inner[len(WALLS_OPTION) :].strip()
     return NAVIGATOR_PREFIX, inner
 
+
+
+def spec_label(spec: str, *, checkpoint: bool = False) -> str:
+    """A short name for a policy spec in tables and legends. The navigator's prefix is kept (a wrapped
+    policy's row differs from the policy's own); a checkpoint goes by its file's stem (a run's
+    ``policy.pt`` by its run folder), a run folder by its name, the published GA3C-CADRL as
+    "GA3C-CADRL" (``checkpoint``: with its checkpoint's name)."""
+    prefix, inner = split_navigator(spec)
+    if inner.startswith(GA3C_PREFIX):
+        name = Path(inner[len(GA3C_PREFIX):]).name
+        return prefix + (f"GA3C-CADRL ({name})" if checkpoint else "GA3C-CADRL")
+    if "/" in inner or inner.endswith(".pt"):
+        p = Path(inner)
+        if p.suffix == ".pt":
+            return prefix + (p.parent.name if p.stem == "policy" and p.parent.name else p.stem)
+        return prefix + p.name
+    return prefix + inner
 
 class SensedPolicy(RobotPolicy):
     """A policy that sees other agents through `marl_evo.sensors.estimation.EstimatedSensing` (the

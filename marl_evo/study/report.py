@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.evaluation.rollout import mean_interval
+from marl_evo.policies.registry import spec_label
 
 __all__ = ["METRICS", "build_report", "set_metrics", "to_markdown", "write_report"]
 
@@ -107,19 +108,6 @@ def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any]
     }
 
 
-def baseline_label(spec: str) -> str:
-    """A short row label for a baseline spec: the navigator prefix kept, a policy file by its name, the
-    published GA3C-CADRL by its checkpoint's name."""
-    from marl_evo.policies.registry import split_navigator
-
-    prefix, inner = split_navigator(spec)
-    if inner.startswith("ga3c-cadrl:"):
-        inner = f"GA3C-CADRL ({Path(inner.split(':', 1)[1]).name})"
-    elif inner.endswith(".pt"):
-        inner = Path(inner).stem
-    return prefix + inner
-
-
 def _cell(d: Mapping[str, Any], digits: int = 2) -> str:
     if d["low"] == d["high"]:
         return f"{d['mean']:.{digits}f}"
@@ -149,7 +137,7 @@ def to_markdown(data: Mapping[str, Any], figure: str = "curves.png") -> str:
         for name, per_set in data["methods"].items():
             lines.append(f"| {name} | " + " | ".join(_cell(per_set[s][m]) for m, _ in METRICS) + " |")
         for label, per_set in data["baselines"].items():
-            lines.append(f"| {baseline_label(label)} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
+            lines.append(f"| {spec_label(label, checkpoint=True)} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
         lines.append("")
     lines.append("### Training runs")
     lines.append("")

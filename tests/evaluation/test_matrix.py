@@ -77,7 +77,7 @@ def test_matrix_cells_and_reports(tmp_path):
     paths = write_report(result, tmp_path)
     text = paths["markdown"].read_text()
     assert "| mpc |" in text and "mix" in text and paths["png"].stat().st_size > 1000
-    assert label("ga3c-cadrl:/x/network_01900000") == "ga3c-cadrl" and label("runs/ppo/policy.pt") == "ppo"
+    assert label("ga3c-cadrl:/x/network_01900000") == "GA3C-CADRL" and label("runs/ppo/policy.pt") == "ppo"
     assert "Success" in to_markdown(result)
 
 

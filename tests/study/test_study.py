@@ -183,12 +183,3 @@ def test_a_baseline_that_does_not_load_is_refused_before_training(tmp_path):
     with pytest.raises(ValueError, match=r"baselines: '../policies/no_such_policy.pt' does not load"):
         run_study(study, tmp_path / "out", workers=0, quiet=True)
     assert not (tmp_path / "out").exists()
-
-
-def test_baseline_labels_keep_the_navigator_prefix():
-    from marl_evo.study.report import baseline_label
-
-    assert baseline_label("../policies/evolutionary_ga3c.pt") == "evolutionary_ga3c"
-    assert baseline_label("wp+../policies/evolutionary_ga3c.pt") == "wp+evolutionary_ga3c"
-    assert baseline_label("wp+ga3c-cadrl:../../shared/ga3c_cadrl/network_01900000") == "wp+GA3C-CADRL (network_01900000)"
-    assert baseline_label("straight") == "straight"
