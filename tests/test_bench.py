@@ -50,3 +50,9 @@ def test_evaluation_throughput_of_a_policy_and_of_the_navigator():
     for spec in ("straight", "wp+straight"):
         eps, n = evaluation.episodes_per_second(spec, 4, 1, num_envs=4, end_on_collision=False)
         assert n == 4 and eps > 0 and math.isfinite(eps)
+
+
+def test_replan_row_plans_the_nine_room_path():
+    seconds, length = evaluation.replan_seconds(2)
+    assert seconds > 0 and math.isfinite(seconds)
+    assert 60.0 < length < 200.0  # the 9-room map's longest path, far beyond the 30 s suite limit

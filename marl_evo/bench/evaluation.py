@@ -8,7 +8,9 @@ ends at the goal, the first collision (training-style episodes, the sensitivity 
 full protocol, 7 variables x 2 points x 5000 episodes = 70,000 episodes, is extrapolated from the
 measured episodes, for one process and from a local pool of as many processes as this machine has
 CPUs running the 14 ranking points (start-up and warm-up included). The hierarchical navigator's
-rows drive the same episodes (to the time limit) straight at its waypoints and straight at the goal.
+rows drive the same episodes (to the time limit) straight at its waypoints and straight at the goal,
+and time one global plan across a 9-room map (a replan of the static suite's longest path from a
+fresh start: Dijkstra on the grid, string pulling, tightening).
 """
 
 from __future__ import annotations
@@ -78,6 +80,29 @@ def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[fl
     return len(points) * episodes / (time.perf_counter() - t0), len(points) * episodes
 
 
+def replan_seconds(plans: int) -> tuple[float, float]:
+    """(median seconds per plan, plan length [m]): plans from ``plans`` start points near the 9-room
+    cell's longest path's start to its goal (each start new, so none is remembered)."""
+    from marl_evo.planning.global_planner import map_from_walls, plan_path
+    from marl_evo.world.scenario import cached_map
+
+    config = paper_ranges().moderate().replace(room_number=9, pedestrian_number=0)
+    clearance = config.robot_radius + 0.1
+    world = map_from_walls(cached_map(config, 0).walls)
+    start, goal, _ = world.longest_shortest_path(config.robot_radius + 0.2)
+    rng = np.random.default_rng(0)
+    starts = [start + rng.uniform(-0.3, 0.3, 2) for _ in range(plans)]
+    starts = [s for s in starts if world.is_free(s[None], clearance)[0]] or [start]
+    plan_path(world, starts[0], goal, clearance)  # warm-up (the grid graph is built once per map)
+    times, length = [], 0.0
+    for s in starts:
+        t0 = time.perf_counter()
+        path = plan_path(world, s, goal, clearance)
+        times.append(time.perf_counter() - t0)
+        length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    return float(np.median(times)), length
+
+
 def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     spec, name = _policy_spec()
     per_config, configs = (128, 2) if quick else (256, 6)
@@ -89,6 +114,7 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     nav_episodes, nav_configs = (16, 1) if quick else (64, 3)
     nav, _ = episodes_per_second("wp+straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
     plain, _ = episodes_per_second("straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
+    plan_s, plan_m = replan_seconds(3 if quick else 9)
     return [
         (f"{name} evaluation, training ranges, episodes end at first collision (1 process)", eps, "episodes/s"),
         (f"{name} evaluation, training ranges, episodes go on to the time limit (1 process)", eps_time, "episodes/s"),
@@ -102,4 +128,6 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
          "16 envs (1 process)", nav, "episodes/s"),
         ("straight alone on the same episodes", plain, "episodes/s"),
         ("navigator's cost: straight / wp+straight episodes/s", plain / nav, "x"),
+        (f"global plan across a 9-room map ({plan_m:.0f} m, from a new start: grid search, string pulling, "
+         "tightening)", 1000.0 * plan_s, "ms"),
     ]
