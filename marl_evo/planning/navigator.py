@@ -8,7 +8,9 @@ sampling MPC) and drives the agents it is given. Each step, for each driven agen
    (within the lookahead) that is in sight on the scan, else the farthest point of that segment;
 2. scans the walls around the agent (the simulation's lidar with the same beams and range as the
    observation, other agents left out: the waypoint planner gives a coarse route, the wrapped
-   controller avoids the crowd) and picks the gap waypoint for that plan goal;
+   controller avoids the crowd); a plan goal in straight sight is the waypoint, and for one out of
+   sight the gap planner picks the gap waypoint (its own sight test inflates the agent's disc more, and
+   answering it for a goal already in sight led agents at narrow doorways back into the room);
 3. hands the wrapped controller a view of the world state in which the agent's goal is the waypoint,
    builds the wrapped controller's own observation kind from that view, and returns its actions.
 
@@ -183,8 +185,11 @@ class WaypointNavigator(Controller):
             self.lidar_beams, self.lidar_range,
         )[e_idx, n_idx]
         radius = state.radius[e_idx, n_idx]
-        local = self._in_sight(e_idx, n_idx, pos, heading, ranges, radius, to_frame(plan_goals - pos, heading))
-        wp_local, _ = gap_waypoints(ranges, local, radius, self.lidar_range, **self.gap_options)
+        local, seen = self._in_sight(e_idx, n_idx, pos, heading, ranges, radius, to_frame(plan_goals - pos, heading))
+        wp_local = local.copy()
+        if not seen.all():  # a plan goal in straight sight is the waypoint; the gaps lead to the others
+            wp_local[~seen] = gap_waypoints(ranges[~seen], local[~seen], radius[~seen], self.lidar_range,
+                                            **self.gap_options)[0]
         waypoints = pos + to_frame(wp_local, -heading)
         self._remember(state, mask, waypoints, plan_goals)
         return waypoints, ranges
@@ -219,10 +224,11 @@ class WaypointNavigator(Controller):
         full = ga3c_observation(pos, vel, heading, radius, v_max, goal, present, observers)
         return full[observers]
 
-    def _in_sight(self, e_idx, n_idx, pos, heading, ranges, radius, plan_goal_local) -> np.ndarray:
-        """The global plan goal of each agent (agent frame) as the paper's planner takes it: the farthest
-        point of the plan's local segment (the plan ahead until it first leaves the lookahead) that the
-        agent can run to in a straight line; the farthest point of the segment where none is in sight."""
+    def _in_sight(self, e_idx, n_idx, pos, heading, ranges, radius, plan_goal_local) -> tuple[np.ndarray, np.ndarray]:
+        """(plan goals [M, 2] in the agent frame, in sight [M]): the global plan goal of each agent as the
+        paper's planner takes it: the farthest point of the plan's local segment (the plan ahead until it
+        first leaves the lookahead) that the agent can run to in a straight line (a disc of
+        ``sight_inflation`` x its radius); the farthest point of the segment where none is in sight."""
         points, _ = self.planner.ahead(e_idx, n_idx, 2.0 * self.planner.lookahead, every=2)
         local = to_frame(points - pos[:, None, :], heading[:, None])
         dist = np.hypot(local[..., 0], local[..., 1])
@@ -232,7 +238,7 @@ class WaypointNavigator(Controller):
         last = farthest_reachable(ranges, local, segment & (dist >= self.min_advance), radius, self.lidar_range,
                                   self.sight_inflation)
         pick = local[np.arange(len(local)), last]
-        return np.where((last >= 0)[:, None], pick, plan_goal_local)
+        return np.where((last >= 0)[:, None], pick, plan_goal_local), last >= 0
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         if not mask.any():

@@ -134,3 +134,16 @@ def test_mpc_with_a_plan_uses_it_and_without_keeps_its_field():
     c = mpc.act(sim.state, mask, None, cost_to_go=lambda p: np.hypot(p[..., 0] - target[0], p[..., 1] - target[1]))
     heading = sim.state.heading[0, 0] + c[0, 0, 1]
     assert c[0, 0, 0] == 0.0 or np.sin(heading) < np.sin(sim.state.heading[0, 0]) + 1e-9
+
+
+def test_plan_goal_in_sight_is_the_waypoint_at_staircase_doorways():
+    # the static suite's 5-room path leaves the first room into a staircase corridor: the plan point in
+    # sight of the robot's disc was handed to the gap planner, whose wider disc did not see it, and its
+    # waypoint led back into the room (the robot circled there until the time limit); now it is taken
+    from marl_evo.evaluation.suites import _run, _tasks, load_suite
+
+    suite = load_suite("static")
+    (task,) = _tasks(suite, 3, suite.cells[5:6])
+    assert task.cell.name == "5 rooms, convexity 1"
+    outcomes, _ = _run(load("wp+straight", task.config), task.config, task.scenarios, 3)
+    assert all(o["reached"] for o in outcomes)
