@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from marl_evo.config import EnvConfig
-from marl_evo.executors import ChunkStore, fingerprint
 from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
+from marl_evo.executors import ChunkStore, fingerprint
 from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal

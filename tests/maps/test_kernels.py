@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from marl_evo.maps.kernels import nearest_segment_distance, point_segment_distance, segment_segment_distance, segments_clear
+from marl_evo.maps.kernels import (
+    nearest_segment_distance,
+    point_segment_distance,
+    segment_segment_distance,
+    segments_clear,
+)
 
 
 def _reference(a, b, walls, clearance):
