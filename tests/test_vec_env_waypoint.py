@@ -91,7 +91,7 @@ def test_waypoint_observation_is_what_wp_plus_shows(observation):
     gen = torch.Generator().manual_seed(1)
     steps = 10
     normalised = [torch.rand(2, 2, generator=gen) * 1.6 - 0.8 for _ in range(steps)]
-    seen, waypoints, rewards = [env.get_observations()["policy"].numpy().copy()], [], []
+    seen, waypoints = [env.get_observations()["policy"].numpy().copy()], []
     differs = False
     for a in normalised[:-1]:
         waypoints.append(env.navigator.waypoints[:, 0].copy())

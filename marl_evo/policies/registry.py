@@ -40,8 +40,6 @@ from marl_evo.sensors.observation import observation_size
 
 __all__ = [
     "NAVIGATOR_PREFIX",
-    "spec_label",
-    "split_navigator",
     "POLICY_FORMAT",
     "GA3CPolicy",
     "NavigatorPolicy",
@@ -51,6 +49,8 @@ __all__ = [
     "TorchPolicy",
     "load",
     "spec_help",
+    "spec_label",
+    "split_navigator",
 ]
 
 GA3C_PREFIX = "ga3c-cadrl:"

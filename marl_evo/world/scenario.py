@@ -26,15 +26,14 @@ from marl_evo.world.placement import (
     PREFERRED_GAP,
     PlacementError,
     describe_config,
-    separate_discs,
     draw_start_goal,
     goal_driven_starts_goals,
     pedestrian_starts,
+    separate_discs,
 )
 from marl_evo.world.reachability import DISC_MARGIN, robot_can_reach, robot_path
 from marl_evo.world.state import MAX_WAYPOINTS
 from marl_evo.world.stepping_out import hidden_stream, hide_walkers
-
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,12 @@ from marl_evo.controllers.base import Controller
 from marl_evo.maps import Map
 from marl_evo.planning import global_planner
 from marl_evo.planning.global_planner import cached_plan_path
-from marl_evo.planning.navigator import SIGHT_INFLATION, WALL_BLIND_MARGIN, WALL_BLIND_SIGHT, WaypointNavigator
+from marl_evo.planning.navigator import (
+    SIGHT_INFLATION,
+    WALL_BLIND_MARGIN,
+    WALL_BLIND_SIGHT,
+    WaypointNavigator,
+)
 
 
 class Still(Controller):

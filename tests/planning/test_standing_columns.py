@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from marl_evo.config import EnvConfig
 from marl_evo.planning.standing import StandingTracker
 from marl_evo.simulation import CrowdSimulation

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict
+from training_helpers import actor_weights, same, tiny
 
 from marl_evo.training import train
+from marl_evo.training.config import resolve_training_config, stored_form
 from marl_evo.training.features import FeatureCache, feature_models
 from marl_evo.training.run import build_env
-from marl_evo.training.config import resolve_training_config, stored_form
-from training_helpers import actor_weights, same, tiny
 
 FEATURES = {"hidden_dims": [16], "lidar_bins": 12, "approach_features": True, "velocity_obstacle_features": True}
 
