@@ -205,7 +205,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     shown = next((s for s in specs if s.startswith("wp+")), specs[0])
     store = ChunkStore(out / f"{suite.name}-runs.jsonl", suite_fingerprint(suite, quick=args.quick, num_envs=args.num_envs))
     result = run_suite(suite, specs, quick=args.quick, num_envs=args.num_envs,
-                       progress=None if args.no_progress else print, gif_spec=shown if args.gif else None, store=store)
+                       progress=None if args.no_progress else print, gif_spec=shown if args.gif else None, store=store,
+                       fresh=args.fresh)
     result["wall_time_s"] = round(time.perf_counter() - t0, 1)
     markdown = to_markdown(result)
     paths = write_report_files(out, suite.name, json.dumps(_plain(result), indent=1), markdown,
@@ -228,7 +229,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "from envs/suites/NAME.toml or a suite TOML path. Writes OUT/NAME.json, .md, .png and NAME-examples.png. "
         "Each finished (cell, policy) is saved in OUT/NAME-runs.jsonl: the same command again resumes, and more "
         "--policies with the same OUT run only the new ones (results are kept per suite, run count, batch size and "
-        "policy file, not per code version: after changing the code, use a new OUT).",
+        "policy file, not per code version: after changing the code, use --fresh or a new OUT).",
     )
     p.add_argument("suite", help="static, dynamic, complex, or the path of a suite TOML")
     p.add_argument("--policies", default=None,
@@ -239,6 +240,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--num-envs", type=int, default=16, help="runs simulated side by side (default: 16)")
     p.add_argument("--threads", type=int, default=1, help="torch and numba threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="print only the final table")
+    p.add_argument("--fresh", action="store_true",
+                   help="run every (cell, policy) again: delete OUT/NAME-runs.jsonl first (after a code change)")
     p.add_argument("--gif", action="store_true",
                    help="also an animated GIF of run 1 of each cell (OUT/NAME-ROW-CELL.gif) of the example "
                    "policy (the first wp+ spec, else the first): agents, lidar, waypoints and global plan")

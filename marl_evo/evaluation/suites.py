@@ -338,14 +338,15 @@ def _example_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 def run_suite(
     suite: Suite, policies: Sequence[str], *, quick: bool = False, num_envs: int = 16,
     progress: Callable[[str], None] | None = None, gif_spec: str | None = None, gif_size: int = 360,
-    store: ChunkStore | None = None,
+    store: ChunkStore | None = None, fresh: bool = False,
 ) -> dict[str, Any]:
     """Every policy spec on every cell (and goal) of the suite: per-cell summaries, per-run outcomes and
     one example run per cell for each policy, and each policy's wall time per cell. ``quick``: 2 runs of the first cell only (a smoke run).
     ``gif_spec``: that policy's example runs also keep an `EpisodeRecorder` (``example["recorder"]``; it
     is always run, not read back). ``store``: finished (cell, goal, policy) results are saved there
     and those already there are read back (see the module docstring; its fingerprint should be
-    `suite_fingerprint` of the same arguments)."""
+    `suite_fingerprint` of the same arguments); ``fresh``: forget what the store holds first (once the
+    specs have loaded, so that a mistyped spec keeps the old results)."""
     runs = 2 if quick else suite.runs
     cells = suite.cells[:1] if quick else suite.cells
     specs = list(policies)
@@ -353,6 +354,8 @@ def run_suite(
         raise ValueError("run_suite: no policy specs")
     loaded = {spec: load(spec, cells[0].config) for spec in specs}  # bad specs fail before any work
     digests = {spec: _spec_digest(spec) for spec in specs}
+    if fresh and store is not None and store.path.exists():
+        store.path.unlink()
     done = store.load() if store is not None else {}
     tasks = _tasks(suite, runs, cells)
     rows = []

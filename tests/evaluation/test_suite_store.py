@@ -95,3 +95,18 @@ def test_experiment_command_resumes_from_its_out_folder(tiny, tmp_path, capsys, 
     assert main(args) == 0
     assert calls == [] and "(saved earlier)" in capsys.readouterr().out
     assert (out / "tiny.md").read_text().split("Wall time")[0] == table.split("Wall time")[0]
+
+
+def test_fresh_runs_everything_again_but_not_for_a_bad_spec(tiny, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "exp"
+    args = ["experiment", str(tmp_path / "tiny.toml"), "--policies", "straight", "--out", str(out), "--num-envs", "2"]
+    assert main(args) == 0
+    store = out / "tiny-runs.jsonl"
+    kept = store.read_text()
+    assert main(["experiment", str(tmp_path / "tiny.toml"), "--policies", "no_such_policy", "--out", str(out),
+                 "--fresh"]) != 0
+    assert store.read_text() == kept  # a mistyped spec forgets nothing
+    calls = _counting(monkeypatch)
+    assert main([*args, "--fresh"]) == 0
+    assert len(calls) == 2 and "(saved earlier)" not in capsys.readouterr().out
+    assert store.read_text().count("\n") == kept.count("\n")  # the same results, written again
