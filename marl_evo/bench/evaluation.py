@@ -83,7 +83,7 @@ def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[fl
 def replan_seconds(plans: int) -> tuple[float, float]:
     """(median seconds per plan, plan length [m]): plans from ``plans`` start points near the 9-room
     cell's longest path's start to its goal (each start new, so none is remembered)."""
-    from marl_evo.planning.global_planner import map_from_walls, plan_path
+    from marl_evo.planning.global_planner import map_from_walls, plan_path, polyline_length
     from marl_evo.world.scenario import cached_map
 
     config = paper_ranges().moderate().replace(room_number=9, pedestrian_number=0)
@@ -99,7 +99,7 @@ def replan_seconds(plans: int) -> tuple[float, float]:
         t0 = time.perf_counter()
         path = plan_path(world, s, goal, clearance)
         times.append(time.perf_counter() - t0)
-        length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+        length = polyline_length(path)
     return float(np.median(times)), length
 
 

@@ -80,7 +80,7 @@ def to_markdown(result: dict[str, Any]) -> str:
             f"paper's {per} runs). Success: the goal within the time limit without a collision. All: every "
             "run of every cell pooled (the paper's column: the mean of its cells).")
     lines += ["", note]
-    walls = [(s, sum(r["policies"][s].get("wall_time_s", 0.0) for r in rows)) for s in specs]
+    walls = [(s, sum(r["policies"][s]["wall_time_s"] for r in rows)) for s in specs]
     lines += ["", "Wall time per policy [s]: " + ", ".join(f"{spec_label(s)} {w:.1f}" for s, w in walls)]
     return "\n".join(lines) + "\n"
 

@@ -42,7 +42,7 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
 from marl_evo.executors import ChunkStore, fingerprint
-from marl_evo.policies.registry import RobotPolicy, load
+from marl_evo.policies.registry import GA3C_PREFIX, RobotPolicy, load, split_navigator
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal
 from marl_evo.world.state import ROBOT
@@ -295,16 +295,13 @@ def suite_fingerprint(suite: Suite, *, quick: bool = False, num_envs: int = 16) 
 
 
 _RESULT_FORMAT = 1
-_SPEC_PREFIXES = ("wp+", "walls+", "ga3c-cadrl:")
 
 
 def _spec_digest(spec: str) -> str:
     """A hash of the files a policy spec names (a checkpoint, a network prefix's files, a run folder's
     files by name, size and time); empty for scripted policies."""
-    name = spec.strip()
-    while name.startswith(_SPEC_PREFIXES):
-        name = name[len(next(p for p in _SPEC_PREFIXES if name.startswith(p))):].strip()
-    path = Path(name)
+    name = split_navigator(spec)[1]
+    path = Path(name[len(GA3C_PREFIX):] if name.startswith(GA3C_PREFIX) else name)
     h = hashlib.sha256()
     if path.is_file():
         h.update(path.read_bytes())

@@ -3,7 +3,7 @@
 The numba kernels repeat the numpy kernels' floating-point operations one for one, so that either
 gives the same numbers; `segments_clear` is `segment_segment_distance` with a bounding-box cull and
 an early exit, for the visibility checks of path smoothing (thousands of segments against hundreds
-of walls).
+of walls). The numpy `segment_segment_distance` stays as its reference (the tests compare the two).
 """
 
 from __future__ import annotations
@@ -13,10 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["PAIR_BUDGET", "nearest_segment_distance", "pair_chunks", "point_segment_distance",
-           "segment_segment_distance", "segments_clear"]
-
-PAIR_BUDGET = 1 << 21  # points x segments evaluated at once (memory bound for the distance kernels)
+__all__ = ["nearest_segment_distance", "point_segment_distance", "segment_segment_distance", "segments_clear"]
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
@@ -81,13 +78,6 @@ def segment_segment_distance(a: np.ndarray, b: np.ndarray, segments: np.ndarray)
     crossing = (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
     dist[crossing] = 0.0
     return dist
-
-
-def pair_chunks(n: int, k: int):
-    """Slices of ``n`` rows such that rows x ``k`` segments stay within `PAIR_BUDGET`."""
-    step = max(1, PAIR_BUDGET // max(k, 1))
-    for start in range(0, n, step):
-        yield slice(start, min(n, start + step))
 
 
 @njit(cache=True, error_model="numpy")

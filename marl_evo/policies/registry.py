@@ -227,7 +227,6 @@ def split_navigator(spec: str) -> tuple[str, str]:
     return NAVIGATOR_PREFIX, inner
 
 
-
 def spec_label(spec: str, *, checkpoint: bool = False) -> str:
     """A short name for a policy spec in tables and legends. The navigator's prefix is kept (a wrapped
     policy's row differs from the policy's own); a checkpoint goes by its file's stem (a run's
@@ -243,6 +242,7 @@ def spec_label(spec: str, *, checkpoint: bool = False) -> str:
             return prefix + (p.parent.name if p.stem == "policy" and p.parent.name else p.stem)
         return prefix + p.name
     return prefix + inner
+
 
 class SensedPolicy(RobotPolicy):
     """A policy that sees other agents through `marl_evo.sensors.estimation.EstimatedSensing` (the
