@@ -208,8 +208,9 @@ class CrowdSimulation:
         self.in_wall_contact[envs] = False
         self.in_overlap[envs] = s.pair_clearance[envs].min(axis=2) < 0
         self.reached_ever[envs] = False
+        loaded = [self.scenarios[env] for env in envs]
         for name in self._order:
-            self._controllers[name].reset(s, envs)
+            self._controllers[name].load_episodes(s, envs, loaded)
 
     # ------------------------------------------------------------------ stepping
     @property

@@ -9,8 +9,8 @@ controllers read their plan and the world state directly (``observation = None``
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import ClassVar
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -28,6 +28,11 @@ class Controller:
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         """Called after environments ``envs`` were loaded with new episodes (e.g. to clear memory)."""
+
+    def load_episodes(self, state: WorldState, envs: np.ndarray, scenarios: Sequence[Any]) -> None:
+        """Called instead of `reset` with the episodes as drawn (``scenarios[j]`` is in slot ``envs[j]``);
+        only a privileged controller that plans on the whole episode (the oracle) needs them."""
+        self.reset(state, envs)
 
 
 _CONTROLLERS: dict[str, Callable[..., Controller]] = {}

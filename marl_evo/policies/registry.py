@@ -43,6 +43,7 @@ __all__ = [
     "POLICY_FORMAT",
     "GA3CPolicy",
     "NavigatorPolicy",
+    "OraclePolicy",
     "RobotPolicy",
     "ScriptedPolicy",
     "SensedPolicy",
@@ -67,7 +68,8 @@ def spec_help() -> str:
     """What a policy spec may be (for error messages and command-line help)."""
     names = ", ".join(repr(n) for n in scripted_names())
     return (
-        f"a scripted controller name ({names}), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
+        f"a scripted controller name ({names}), 'oracle' (drives the certified path of the solvability oracle; "
+        "it knows the pedestrians' future), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
         "TensorFlow checkpoint, e.g. ga3c-cadrl:shared/ga3c_cadrl/network_01900000), or the path of a run "
         "folder or .pt checkpoint written by `marl-evo train`; any of them prefixed with 'wp+' (e.g. wp+mpc) "
         "drives to waypoints of the hierarchical navigator (global plan + gap waypoint planner); 'wp+walls+' "
@@ -122,6 +124,23 @@ class ScriptedPolicy(RobotPolicy):
     @property
     def controller_key(self) -> str:
         return self.name
+
+
+ORACLE = "oracle"
+"""The privileged oracle navigator (`marl_evo.oracle.navigator`): it drives the certified space-time path."""
+
+
+class OraclePolicy(ScriptedPolicy):
+    """The oracle navigator: it knows the pedestrians' future and drives the certified path of
+    `marl_evo.oracle` (a reference row and a teacher, not a fair competitor)."""
+
+    def __init__(self) -> None:
+        super().__init__(ORACLE)
+
+    def as_controller(self) -> Controller:
+        from marl_evo.oracle.navigator import OracleController
+
+        return OracleController()
 
 
 class GA3CPolicy(RobotPolicy):
@@ -301,6 +320,8 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
         return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config, walls_as_neighbours=walls)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
+    if spec == ORACLE:
+        return OraclePolicy()
     if spec in scripted_names():
         return ScriptedPolicy(spec)
     if spec in _NEEDS_ARGUMENTS:
