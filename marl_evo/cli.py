@@ -88,6 +88,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 COMMAND_MODULES = (
     "marl_evo.commands.train",
     "marl_evo.commands.evaluate",
+    "marl_evo.commands.ceiling",
     "marl_evo.commands.sensitivity",
     "marl_evo.commands.matrix",
     "marl_evo.commands.demo",

@@ -28,6 +28,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_evo.commands.common import check_executor_arguments
 
     check_executor_arguments(args)
+    if args.ceiling and args.pedestrian_policy is not None:
+        raise ValueError(f"--ceiling needs the config's scripted walkers: --pedestrian-policy "
+                         f"{args.pedestrian_policy} drives pedestrians that may react to the robot, so their "
+                         "future and the ceiling are not fixed")
     limit_threads(args.threads)
     end_on_collision = args.episode_end == "collision"
     protocol = Protocol(episodes=args.episodes, maps=args.maps, seed=args.seed, end_on_collision=end_on_collision,
@@ -59,6 +63,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "summary": summarize(recs),
             "episodes": [dict(r.to_dict(), success=r.success) for r in recs],
         })
+        if args.ceiling:
+            _add_ceiling(runs[-1], point.config, recs, args)
     everything = [r for point in points for r in records[point.key]]
     report = {
         "policy": args.policy,
@@ -72,6 +78,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if len(runs) == 1:
         report.update(config_file=runs[0]["config_file"], config=runs[0]["config"], summary=runs[0]["summary"],
                       episodes=runs[0]["episodes"])
+        if args.ceiling:
+            report["ceiling"] = runs[0]["ceiling"]
     else:
         report.update(summary=summarize(everything), runs=runs)
     if args.json:
@@ -89,10 +97,29 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                   f"PerfScore {s['perfscore']['mean']:.3f}")
         print("all configs:")
     print(format_summary(report["summary"]))
+    for run in runs if args.ceiling else []:
+        c = run["ceiling"]
+        print(f"ceiling ({run['config_file'] or 'built-in defaults'}): {100 * c['ceiling']:.1f}% solvable "
+              f"(certified; at most {100 * c['ceiling_proven']:.1f}%); success {100 * c['success']:.1f}% = "
+              f"{c['of_ceiling']:.2f} of the ceiling; {100 * c['success_on_solvable']:.1f}% of the solvable "
+              "episodes solved")
     for path in (args.json, args.markdown, args.trajectories):
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _add_ceiling(run: dict, config, records, args: argparse.Namespace) -> None:
+    """The ceiling of the same episodes beside the run's figures, and ``solvable`` in every episode."""
+    from marl_evo.oracle.ceiling import against_ceiling, summarize_ceilings
+    from marl_evo.oracle.store import kept_ceilings
+
+    seeds = [r.seed for r in records]
+    ceilings = kept_ceilings(config, seeds, map_pool=args.map_pool, maps=args.maps, cache_dir=args.ceiling_cache)
+    run["ceiling"] = dict(against_ceiling([r.success for r in records], ceilings),
+                          summary=summarize_ceilings(ceilings))
+    for episode, c in zip(run["episodes"], ceilings):
+        episode["solvable"] = c.solvable
 
 
 def _json_safe(x):
@@ -171,6 +198,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--trajectories", default=None,
                    help="record every agent's trajectory and write them to this .npz (runs in this process)")
     p.add_argument("--out", default=None, help="keep finished chunks in this folder, so that a rerun resumes")
+    p.add_argument("--ceiling", action="store_true",
+                   help="also decide which of the same episodes can be solved at all (as `marl-evo ceiling`): "
+                   "the success rate beside the ceiling and as a fraction of it, and 'solvable' per episode")
+    p.add_argument("--ceiling-cache", default=None,
+                   help="folder of kept ceilings (default: as `marl-evo ceiling`)")
     add_executor_arguments(p, workers=0)
     p.set_defaults(func=cmd_evaluate)
     return p

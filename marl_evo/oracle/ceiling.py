@@ -100,20 +100,24 @@ def episode_ceilings(
     seeds: Sequence[int],
     *,
     map_pool: int | None = None,
+    map_indices: Sequence[int] | None = None,
     resolution: float = DEFAULT_RESOLUTION,
     refine: int = DEFAULT_REFINE,
     batch: int = 16,
     progress: Any = None,
 ) -> list[EpisodeCeiling]:
-    """The ceiling of the episodes of ``config`` with these seeds (as an evaluation draws them).
-    ``progress``: an object with ``update(n)`` (e.g. a tqdm bar), told of every finished episode."""
+    """The ceiling of the episodes of ``config`` with these seeds (as an evaluation draws them, with
+    the same ``map_pool`` or ``map_indices``). ``progress``: an object with ``update(n)`` (e.g. a tqdm
+    bar), told of every finished episode."""
     _check(resolution, refine)
     config = config.replace(end_on_collision=False)
     seeds = [int(s) for s in seeds]
+    maps = [None] * len(seeds) if map_indices is None else [int(m) for m in map_indices]
     out: list[EpisodeCeiling] = []
     for i in range(0, len(seeds), batch):
         chunk = seeds[i : i + batch]
-        scenarios = [build_scenario(config, s, map_pool=map_pool) for s in chunk]
+        scenarios = [build_scenario(config, s, map_pool=map_pool, map_index=m)
+                     for s, m in zip(chunk, maps[i : i + batch])]
         futures = record_futures(scenarios)
         for seed, scenario, future in zip(chunk, scenarios, futures):
             out.append(solve_problem(scenario_problem(scenario, future), seed, resolution=resolution, refine=refine))
@@ -171,3 +175,25 @@ def certified_path(problem: Problem, t0: int = 0, *, resolution: float = DEFAULT
             break
         h *= 0.5
     return path, False
+
+
+def against_ceiling(successes: Sequence[bool], ceilings: Sequence[EpisodeCeiling]) -> dict[str, Any]:
+    """A success rate read against the ceiling of the same episodes: the success rate as a fraction of
+    the certified and of the proven solvable share, the success rate on the certified episodes, and how
+    many successes fall on episodes proven unsolvable (0 unless the oracle is wrong)."""
+    if len(successes) != len(ceilings):
+        raise ValueError(f"{len(successes)} episodes against {len(ceilings)} ceilings")
+    n = len(ceilings)
+    k = sum(bool(s) for s in successes)
+    certified = sum(c.solvable is True for c in ceilings)
+    possible = n - sum(c.solvable is False for c in ceilings)
+    on_certified = sum(bool(s) for s, c in zip(successes, ceilings) if c.solvable is True)
+    return {
+        "success": k / n if n else math.nan,
+        "ceiling": certified / n if n else math.nan,
+        "ceiling_proven": possible / n if n else math.nan,
+        "of_ceiling": k / certified if certified else math.nan,
+        "of_proven_ceiling": k / possible if possible else math.nan,
+        "success_on_solvable": on_certified / certified if certified else math.nan,
+        "successes_ruled_out": sum(bool(s) for s, c in zip(successes, ceilings) if c.solvable is False),
+    }
