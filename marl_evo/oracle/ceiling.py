@@ -88,7 +88,8 @@ def solve_problem(problem: Problem, seed: int = 0, *, resolution: float = DEFAUL
     solvable = True if cert.arrival is not None else (False if proof.arrival is None else None)
     cause = None
     if solvable is False:
-        cause = CAUSES[0] if walls_only is False else (CAUSES[1] if proof.extinct else CAUSES[2])
+        boxed_in = proof.extinct and search(problem, h, certified=False, prune=False).extinct
+        cause = CAUSES[0] if walls_only is False else (CAUSES[1] if boxed_in else CAUSES[2])
     return EpisodeCeiling(
         seed=int(seed), solvable=solvable, arrival=cert.arrival, arrival_bound=proof.arrival,
         walls_only=walls_only, cause=cause, resolution=h,

@@ -203,9 +203,11 @@ def move_widths(h: float, step_len: float, relaxed: bool) -> np.ndarray:
             gx = math.sqrt(max(reach * reach - gy * gy, 0.0))
             out[dy + k] = int(math.floor(gx + 1e-12)) + 1
         return out
-    k = int(math.floor(reach * (1 - 1e-12)))
+    # a move of exactly one step's travel is allowed: the simulator clips the speed to the top speed,
+    # which moves the robot at most rounding short of the cell centre (far inside every margin)
+    limit = reach * reach * (1 + 1e-9)
+    k = int(math.floor(math.sqrt(limit)))
     out = np.full(2 * k + 1, -1, np.int64)
-    limit = (reach * (1 - 1e-12)) ** 2
     for dy in range(-k, k + 1):
         w = int(math.floor(math.sqrt(max(limit - dy * dy, 0.0))))
         while (w + 1) ** 2 + dy * dy <= limit:

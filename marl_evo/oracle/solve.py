@@ -135,11 +135,14 @@ def search(
     pedestrians: bool = True,
     t0: int = 0,
     keep_path: bool = False,
+    prune: bool = True,
     walls: np.ndarray | None = None,
     grid: Grid | None = None,
 ) -> Bound:
-    """One bound at cell side ``h`` from ``problem.start`` at step ``t0``. ``walls``: the cells' wall
-    distances on ``grid`` if already computed."""
+    """One bound at cell side ``h`` from ``problem.start`` at step ``t0``. ``prune``: drop cells from which
+    the goal is out of reach in the time left (the answer is the same; without it the reachable set
+    empties only when the robot has nowhere left to stand). ``walls``: the cells' wall distances on
+    ``grid`` if already computed."""
     grid = grid or make_grid(problem, h, t0)
     d_wall = wall_distance(problem, grid) if walls is None else walls
     r, L, half = problem.radius, problem.step_len, h * math.sqrt(0.5)
@@ -161,6 +164,8 @@ def search(
         first = np.zeros((0, 2), np.int64)
         sy, sx = grid.cell(problem.start)
         start_slack, goal_slack = half + 1e-9, problem.tolerance + half + 1e-9
+    if not prune:
+        goal_slack = math.inf
     widths = move_widths(h, L, relaxed=not certified)
     T = min(problem.max_steps, ped_pos.shape[0] - 1)
     history = np.zeros((T + 1, *grid.shape) if keep_path else (0, 0, 0), np.bool_)
@@ -183,7 +188,7 @@ def search(
 def _first_moves(problem: Problem, grid: Grid, free: np.ndarray) -> np.ndarray:
     """Cells [S, 2] (row, column) whose centre one straight step from the exact start reaches without the
     simulator's sweep touching a wall."""
-    L = problem.step_len * (1 - 1e-12)
+    L = problem.step_len * (1 + 1e-9)  # as the moves (see reach.move_widths)
     h = grid.h
     y, x = grid.cell(problem.start)
     k = int(math.ceil(L / h)) + 1
