@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "PettingZoo and batched env-steps per second. Prints a Markdown table.")
     p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
     p.add_argument("--only", default=None,
-                   help="comma-separated sections: maps, geometry, simulation, learning, evaluation")
+                   help="comma-separated sections: maps, geometry, simulation, learning, evaluation, oracle")
     p.add_argument("--threads", type=int, default=1,
                    help="numba and torch threads (default: 1, which is faster on a busy 2-core machine; "
                    "0 leaves the libraries' defaults)")

@@ -56,3 +56,11 @@ def test_replan_row_plans_the_nine_room_path():
     seconds, length = evaluation.replan_seconds(2)
     assert seconds > 0 and math.isfinite(seconds)
     assert 60.0 < length < 200.0  # the 9-room map's longest path, far beyond the 30 s suite limit
+
+
+def test_oracle_rows():
+    from marl_evo.bench import oracle
+
+    rows = oracle.rows(quick=True)
+    assert len(rows) == 2 and all(unit == "s/episode" and 0 < value < 60 for _, value, unit in rows)
+    assert rows[1][1] <= rows[0][1]  # recording the future is part of the whole

@@ -16,6 +16,7 @@ SECTIONS: dict[str, str] = {
     "simulation": "marl_evo.bench.simulation",
     "learning": "marl_evo.bench.learning",
     "evaluation": "marl_evo.bench.evaluation",
+    "oracle": "marl_evo.bench.oracle",
 }
 
 Row = tuple[str, float, str]

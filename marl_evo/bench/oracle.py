@@ -1,0 +1,42 @@
+"""Benchmark rows: the solvability oracle on episodes drawn over the paper's training ranges.
+
+"ceiling of one episode" times recording the pedestrians' future with the batched core and solving both
+bounds at 0.05 m (with the refinement where they differ, the walls-only answer and the cause), per
+episode, on one thread; the episodes' scenarios are drawn before timing. The mean is over a fixed set
+of episodes (one per drawn config), so it includes the rare refined ones.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from marl_evo.config import paper_ranges
+from marl_evo.oracle.ceiling import scenario_problem, solve_problem
+from marl_evo.oracle.future import record_futures
+from marl_evo.world.scenario import build_scenario
+
+
+def _episodes(n: int):
+    rng = np.random.default_rng(2026)
+    ranges = paper_ranges()
+    return [build_scenario(ranges.sample(rng).replace(end_on_collision=False), 1000 + k) for k in range(n)]
+
+
+def rows(quick: bool = False):
+    scenarios = _episodes(8 if quick else 40)
+    warm = scenarios[0]
+    solve_problem(scenario_problem(warm, record_futures([warm])[0]))  # compile
+    t0 = time.perf_counter()
+    futures = record_futures(scenarios)
+    t1 = time.perf_counter()
+    certified = 0
+    for scenario, future in zip(scenarios, futures):
+        certified += solve_problem(scenario_problem(scenario, future)).solvable is True
+    t2 = time.perf_counter()
+    n = len(scenarios)
+    return [
+        ("ceiling of one episode (training ranges, 0.05 m, both bounds)", (t2 - t0) / n, "s/episode"),
+        ("  of which recording the future (batched core)", (t1 - t0) / n, "s/episode"),
+    ]
