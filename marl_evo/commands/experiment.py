@@ -29,12 +29,17 @@ def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
 
     per, rows = result["paper_runs"], result["rows"]
     cells = ["**all**"] + ([""] if multi_goal else []) + [""]
+    solvable = [v for r in rows for v in (r.get("ceiling") or {}).get("solvable", [])]
+    certified = sum(v is True for v in solvable)
+    if any("ceiling" in r for r in rows):
+        cells.append(_ceiling_text(certified, len(solvable) - sum(v is False for v in solvable), len(solvable)))
     for s in result["policies"]:
         k = sum(r["policies"][s]["summary"]["success"]["count"] for r in rows)
         n = sum(r["policies"][s]["summary"]["runs"] for r in rows)
         c = sum(r["policies"][s]["summary"]["collisions_total"] for r in rows)
         low, high = wilson_interval(k, n)
-        cells.append(f"**{100 * k / n:.0f}%** [{100 * low:.0f}-{100 * high:.0f}] / {c} ({c * per / n:.1f} per {per})")
+        share = f" ({k / certified:.2f})" if certified else ""
+        cells.append(f"**{100 * k / n:.0f}%**{share} [{100 * low:.0f}-{100 * high:.0f}] / {c} ({c * per / n:.1f} per {per})")
     for i in range(len(result["paper_methods"])):
         values = [r["paper"][i] for r in rows if r.get("paper") and i < len(r["paper"]) and r["paper"][i] is not None]
         if not values:
@@ -45,6 +50,13 @@ def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
     return cells
 
 
+def _ceiling_text(certified: int, possible: int, n: int) -> str:
+    if not n:
+        return "-"
+    text = f"{100 * certified / n:.0f}%"
+    return text if possible == certified else f"{text} ({100 * possible / n:.0f}%)"
+
+
 def to_markdown(result: dict[str, Any]) -> str:
     """Our table (success with 95% intervals, collisions) and the paper's figures beside it."""
     specs = result["policies"]
@@ -53,17 +65,25 @@ def to_markdown(result: dict[str, Any]) -> str:
     rows = result["rows"]
     multi_goal = len({r["goal"] for r in rows}) > 1
     head = ["cell"] + (["goal"] if multi_goal else []) + ["time limit [s]"]
-    head += [f"{spec_label(s)}: success / collisions" for s in specs] + [f"paper {m}" for m in paper]
+    with_ceiling = any("ceiling" in r for r in rows)
+    head += ["ceiling: solvable (at most)"] if with_ceiling else []
+    head += [f"{spec_label(s)}: success (of ceiling) / collisions" for s in specs] + [f"paper {m}" for m in paper]
     title = (f"# {result['suite']} suite: {result['runs']} runs per cell (seeds {result['seed']}.."
              f"{result['seed'] + result['runs'] - 1})")
     lines = [title, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         cells = [r["cell"]] + ([str(r["goal"] + 1)] if multi_goal else []) + [f"{r['time_limit']:g}"]
+        certified = None
+        if with_ceiling:
+            c = r["ceiling"]["summary"]
+            certified = c["certified"]["count"]
+            cells.append(_ceiling_text(certified, c["proven"]["count"], c["episodes"]))
         for s in specs:
             m = r["policies"][s]["summary"]
             ok = m["success"]
             coll = m["collisions_total"] * per / m["runs"]
-            cells.append(f"{100 * ok['rate']:.0f}% [{100 * ok['low']:.0f}-{100 * ok['high']:.0f}] / "
+            share = f" ({ok['count'] / certified:.2f})" if certified else ""
+            cells.append(f"{100 * ok['rate']:.0f}%{share} [{100 * ok['low']:.0f}-{100 * ok['high']:.0f}] / "
                          f"{m['collisions_total']} ({coll:.1f} per {per})")
         papers = r.get("paper") or []
         papers_c = r.get("paper_collisions") or []
@@ -78,7 +98,10 @@ def to_markdown(result: dict[str, Any]) -> str:
         lines.append("| " + " | ".join(_pooled_row(result, multi_goal)) + " |")
     note = (f"Collisions: contact events with walls or agents, summed over the runs (and scaled to the "
             f"paper's {per} runs). Success: the goal within the time limit without a collision. All: every "
-            "run of every cell pooled (the paper's column: the mean of its cells).")
+            "run of every cell pooled (the paper's column: the mean of its cells). Ceiling: the share of the same "
+            "runs that a holonomic robot knowing the pedestrians' future solves (certified; in brackets the share "
+            "not proven impossible, see docs/ceiling.md); in brackets after a success rate, that rate as a "
+            "fraction of the certified ceiling.")
     lines += ["", note]
     walls = [(s, sum(r["policies"][s]["wall_time_s"] for r in rows)) for s in specs]
     lines += ["", "Wall time per policy [s]: " + ", ".join(f"{spec_label(s)} {w:.1f}" for s, w in walls)]

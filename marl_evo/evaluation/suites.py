@@ -332,6 +332,21 @@ def _example_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
             "waypoints": [np.asarray(w, float) for w in data["waypoints"]], "recorder": None}
 
 
+def _task_ceiling(task: _Task, done: Mapping[str, Any], store: ChunkStore | None) -> dict[str, Any]:
+    """The ceiling of a task's runs (kept in the store like a policy's results): its summary and every
+    run's ``solvable``."""
+    from marl_evo.oracle.ceiling import ORACLE_VERSION, scenario_ceilings, summarize_ceilings
+
+    key = f"{task.cell.name}|goal {task.goal}|ceiling|oracle {ORACLE_VERSION}"
+    if key in done:
+        return done[key]
+    ceilings = scenario_ceilings(task.scenarios)
+    result = {"summary": summarize_ceilings(ceilings), "solvable": [c.solvable for c in ceilings]}
+    if store is not None:
+        store.save(key, result)
+    return result
+
+
 def run_suite(
     suite: Suite, policies: Sequence[str], *, quick: bool = False, num_envs: int = 16,
     progress: Callable[[str], None] | None = None, gif_spec: str | None = None, gif_size: int = 360,
@@ -359,6 +374,7 @@ def run_suite(
     for task in tasks:
         row = {"cell": task.cell.name, "goal": task.goal, "time_limit": task.config.time_limit,
                "path_length": task.path_length, "pedestrians_left_out": task.dropped, "policies": {}}
+        row["ceiling"] = _task_ceiling(task, done, store)
         for spec in specs:
             key = f"{task.cell.name}|goal {task.goal}|{spec}|{digests[spec]}"
             saved = done.get(key) if spec != gif_spec else None

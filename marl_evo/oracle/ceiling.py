@@ -127,6 +127,19 @@ def episode_ceilings(
     return out
 
 
+def scenario_ceilings(scenarios: Sequence[Scenario], *, resolution: float = DEFAULT_RESOLUTION,
+                      refine: int = DEFAULT_REFINE, batch: int = 16) -> list[EpisodeCeiling]:
+    """The ceiling of episodes already drawn (e.g. a suite's, with the robot placed by the suite)."""
+    _check(resolution, refine)
+    out: list[EpisodeCeiling] = []
+    for i in range(0, len(scenarios), batch):
+        chunk = list(scenarios[i : i + batch])
+        for scenario, future in zip(chunk, record_futures(chunk)):
+            out.append(solve_problem(scenario_problem(scenario, future), scenario.seed, resolution=resolution,
+                                     refine=refine))
+    return out
+
+
 def _check(resolution: float, refine: int) -> None:
     if not (isinstance(resolution, (int, float)) and 0.005 <= resolution <= 0.5):
         raise ValueError(f"resolution = {resolution!r}: expected a cell side in [0.005, 0.5] m")

@@ -30,7 +30,8 @@ class OracleController(Controller):
     observation = None
 
     def __init__(self, resolution: float = DEFAULT_RESOLUTION, refine: int = DEFAULT_REFINE,
-                 replan_distance: float = 0.1, replan_every: int = 5) -> None:
+                 replan_distance: float = 0.1, replan_every: int = 5, margins: tuple[float, ...] = (0.0,)) -> None:
+        self.margins = tuple(float(m) for m in margins)
         self.resolution = float(resolution)
         self.refine = int(refine)
         self.replan_distance = float(replan_distance)
@@ -48,9 +49,23 @@ class OracleController(Controller):
         for env, scenario, future in zip(np.asarray(envs).tolist(), scenarios, futures):
             problem = scenario_problem(scenario, future)
             self._problems[env] = problem
-            path, _ = certified_path(problem, 0, resolution=self.resolution, refine=self.refine)
-            self._paths[env] = (0, path)
+            self._paths[env] = (0, self._plan(problem, 0))
             self._last_plan[env] = 0
+
+    def _plan(self, problem: Any, t0: int) -> np.ndarray:
+        """The certified path with the largest margin (an inflated disc) that still arrives, else the
+        plain one: a robot that cannot follow the path exactly keeps some room for its error."""
+        plain = None
+        for margin in self.margins:
+            inflated = replace(problem, radius=problem.radius + margin) if margin else problem
+            path, arrives = certified_path(inflated, t0, resolution=self.resolution, refine=self.refine)
+            if arrives:
+                return path
+            if not margin:
+                plain = path
+        if plain is None:
+            plain, _ = certified_path(problem, t0, resolution=self.resolution, refine=self.refine)
+        return plain
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         out = np.zeros(state.pos.shape)
