@@ -216,3 +216,89 @@ def move_widths(h: float, step_len: float, relaxed: bool) -> np.ndarray:
             w -= 1
         out[dy + k] = w
     return out
+
+
+UNREACHABLE = np.int16(32767)
+"""Time to go of a cell from which the goal cannot be reached."""
+
+
+@njit(cache=True, error_model="numpy")
+def time_to_go(
+    free_static,  # [H, W] bool
+    goal_cells,  # [H, W] bool
+    ped_pos,  # [S + 1, P, 2] pedestrians' centres at the steps t0 .. t0 + S of the field
+    ped_thresh,  # [S + 1, P] a cell is blocked at step s when its centre is closer than this to pedestrian j
+    x0, y0, h,
+    offsets,  # [M, 2] int (dy, dx): one step's moves between cells
+    terminal,  # [H, W] int16: steps to go after the last step of the field (UNREACHABLE: none)
+    out,  # [S + 1, H, W] int16, written: steps from (step t0 + s, cell) to the goal
+):
+    """Backward space-time dynamic programming: ``out[s, c]`` is the fewest steps from cell c at step
+    t0 + s to a goal cell, moving between cells by ``offsets`` and standing only on cells free at each
+    step; after the field's last step, ``terminal`` (e.g. a static distance to go) takes over."""
+    S = ped_pos.shape[0] - 1
+    H, W = free_static.shape
+    stamp = np.full((H, W), -1, np.int64)
+    inf = 32767
+    for s in range(S, -1, -1):
+        _stamp(stamp, s, ped_pos[s], ped_thresh[s], x0, y0, h, H, W)
+        for y in range(H):
+            for x in range(W):
+                if not free_static[y, x] or stamp[y, x] == s:
+                    out[s, y, x] = inf
+                elif goal_cells[y, x]:
+                    out[s, y, x] = 0
+                elif s == S:
+                    out[s, y, x] = terminal[y, x]
+                else:
+                    best = inf
+                    for m in range(offsets.shape[0]):
+                        yy = y + offsets[m, 0]
+                        xx = x + offsets[m, 1]
+                        if 0 <= yy < H and 0 <= xx < W:
+                            v = out[s + 1, yy, xx]
+                            if v < best:
+                                best = v
+                    out[s, y, x] = best + 1 if best < inf - 1 else inf
+
+
+def move_offsets(widths: np.ndarray) -> np.ndarray:
+    """The (dy, dx) moves [M, 2] of a `move_widths` table."""
+    k = (len(widths) - 1) // 2
+    return np.array([(dy, dx) for dy in range(-k, k + 1) if widths[dy + k] >= 0
+                     for dx in range(-widths[dy + k], widths[dy + k] + 1)], dtype=np.int64)
+
+
+@njit(cache=True, error_model="numpy")
+def static_time_to_go(free_static, goal_cells, offsets, out):
+    """Fewest moves from every cell to a goal cell with no pedestrians (breadth-first from the goal
+    cells; `UNREACHABLE` where there is no way), written into ``out`` [H, W] int16."""
+    H, W = free_static.shape
+    inf = 32767
+    qy = np.empty(H * W, np.int64)
+    qx = np.empty(H * W, np.int64)
+    head = 0
+    tail = 0
+    for y in range(H):
+        for x in range(W):
+            out[y, x] = inf
+            if free_static[y, x] and goal_cells[y, x]:
+                out[y, x] = 0
+                qy[tail] = y
+                qx[tail] = x
+                tail += 1
+    while head < tail:
+        y = qy[head]
+        x = qx[head]
+        head += 1
+        d = out[y, x]
+        if d >= inf - 1:
+            continue
+        for m in range(offsets.shape[0]):
+            yy = y + offsets[m, 0]
+            xx = x + offsets[m, 1]
+            if 0 <= yy < H and 0 <= xx < W and free_static[yy, xx] and out[yy, xx] == inf:
+                out[yy, xx] = d + 1
+                qy[tail] = yy
+                qx[tail] = xx
+                tail += 1

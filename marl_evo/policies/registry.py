@@ -44,6 +44,7 @@ __all__ = [
     "GA3CPolicy",
     "NavigatorPolicy",
     "OraclePolicy",
+    "PredictivePolicy",
     "RobotPolicy",
     "ScriptedPolicy",
     "SensedPolicy",
@@ -69,7 +70,7 @@ def spec_help() -> str:
     names = ", ".join(repr(n) for n in scripted_names())
     return (
         f"a scripted controller name ({names}), 'oracle' (drives the certified path of the solvability oracle; "
-        "it knows the pedestrians' future), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
+        "it knows the pedestrians' future), 'predictive' (plans on the crowd's predicted motion), 'ga3c-cadrl:PATH_PREFIX' (the published GA3C-CADRL "
         "TensorFlow checkpoint, e.g. ga3c-cadrl:shared/ga3c_cadrl/network_01900000), or the path of a run "
         "folder or .pt checkpoint written by `marl-evo train`; any of them prefixed with 'wp+' (e.g. wp+mpc) "
         "drives to waypoints of the hierarchical navigator (global plan + gap waypoint planner); 'wp+walls+' "
@@ -141,6 +142,22 @@ class OraclePolicy(ScriptedPolicy):
         from marl_evo.oracle.navigator import OracleController
 
         return OracleController()
+
+
+PREDICTIVE = "predictive"
+"""The predictive planner (`marl_evo.planning.predictive`): the oracle's search on predicted motion."""
+
+
+class PredictivePolicy(ScriptedPolicy):
+    """The predictive planner: space-time planning on the crowd's predicted motion, every step."""
+
+    def __init__(self) -> None:
+        super().__init__(PREDICTIVE)
+
+    def as_controller(self) -> Controller:
+        from marl_evo.planning.predictive import PredictivePlanner
+
+        return PredictivePlanner()
 
 
 class GA3CPolicy(RobotPolicy):
@@ -322,6 +339,8 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
         return _load_ga3c(spec)
     if spec == ORACLE:
         return OraclePolicy()
+    if spec == PREDICTIVE:
+        return PredictivePolicy()
     if spec in scripted_names():
         return ScriptedPolicy(spec)
     if spec in _NEEDS_ARGUMENTS:

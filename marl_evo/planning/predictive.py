@@ -1,0 +1,286 @@
+"""``"predictive"`` (a policy spec, `marl_evo.policies.registry`): the oracle's space-time search run on *predicted* pedestrian motion, every step.
+
+The observable counterpart of the oracle navigator (`marl_evo.oracle.navigator`): it sees only what
+the sampling MPC sees (the other agents' positions and last velocities, within ``sensing_range``), and
+remembers what it saw. Each step it
+
+1. updates its memory of every agent in range: the last two velocities (a turn rate: a circle walker
+   keeps its curvature) and the points where the agent was seen to turn back (a linear walker paces
+   one segment between two such points);
+2. predicts every agent ``horizon`` steps ahead: on a circle where it turns steadily; otherwise
+   straight on at its speed, turning back at a remembered turning point ahead on its line and walking
+   back towards the other one; otherwise at constant velocity;
+3. computes a space-time time-to-go field on a window around the robot (`marl_evo.oracle.reach`:
+   cells free of the walls and of the predicted discs, grown by ``margin`` plus ``margin_growth`` per
+   step for the prediction's error) over the horizon, with the walls-only distance to go after it
+   (its own navigation field to the goal, or the global plan's cost-to-go inside the hierarchical
+   navigator: ``wp+predictive``);
+4. steers over the field with the robot's own kinematics (`marl_evo.oracle.steer`), checking every
+   rolled-out position against the predicted discs.
+
+Options ``turn_rates`` and ``turning_points`` switch the two memories off (constant velocity alone).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from marl_evo.controllers.base import Controller, wrap_angle
+from marl_evo.controllers.classical import navigation_field
+from marl_evo.oracle.reach import UNREACHABLE, move_offsets, move_widths, time_to_go
+from marl_evo.oracle.steer import steer
+from marl_evo.world.geometry import segment_distance
+from marl_evo.world.state import WorldState
+
+__all__ = ["PredictivePlanner", "predict"]
+
+SPEEDS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+TURNS = np.linspace(-1.0, 1.0, 7)
+MIN_SPEED = 0.05
+"""Speed [m/s] below which an observed velocity has no direction."""
+MAX_TURN_RATE = 0.6
+"""Heading change [rad per step] above which a change of direction is a turn back, not a curve."""
+ON_LINE = 0.3
+"""Distance [m] from an agent's line of motion within which a remembered turning point lies on it."""
+
+
+def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.ndarray, n_turns: np.ndarray,
+            dt: float, steps: int, turn_rates: bool = True, turning_points: bool = True) -> np.ndarray:
+    """Predicted centres [steps + 1, P, 2] of P agents (index 0: now) from their position, last and
+    previous velocity [P, 2], remembered turning points [P, 2, 2] (the newest first) and how many of them
+    [P]; see the module docstring."""
+    p = len(pos)
+    out = np.empty((steps + 1, p, 2))
+    out[0] = pos
+    for j in range(p):
+        v = vel[j]
+        speed = math.hypot(v[0], v[1])
+        if speed < MIN_SPEED:
+            out[1:, j] = pos[j]
+            continue
+        pv = prev_vel[j]
+        prev_speed = math.hypot(pv[0], pv[1])
+        omega = 0.0
+        if turn_rates and prev_speed >= MIN_SPEED:
+            omega = float(wrap_angle(math.atan2(v[1], v[0]) - math.atan2(pv[1], pv[0])))
+            if abs(omega) > MAX_TURN_RATE or abs(speed - prev_speed) > 0.1 * speed:
+                omega = 0.0
+        if abs(omega) > 1e-3:
+            angles = math.atan2(v[1], v[0]) + omega * np.arange(1, steps + 1)
+            steps_xy = speed * dt * np.stack([np.cos(angles), np.sin(angles)], -1)
+            out[1:, j] = pos[j] + np.cumsum(steps_xy, axis=0)
+            continue
+        unit = v / speed
+        ahead = None
+        if turning_points and n_turns[j] > 0:
+            for q in turns[j, : min(2, int(n_turns[j]))]:
+                rel = q - pos[j]
+                along = rel @ unit
+                if along > 0.0 and abs(rel[0] * unit[1] - rel[1] * unit[0]) < ON_LINE:
+                    ahead = along if ahead is None else min(ahead, along)
+        s = speed * dt * np.arange(1, steps + 1)
+        if ahead is None:
+            out[1:, j] = pos[j] + s[:, None] * unit
+            continue
+        # straight to the turning point, back towards the other one (or as far back), and so on
+        back = None
+        if n_turns[j] >= 2:
+            a, b = turns[j, 0], turns[j, 1]
+            back = float(np.hypot(*(a - b)))
+        leg = back if back is not None and back > ahead else 1e9  # one turning point: back for good
+        first = pos[j] + ahead * unit
+        t = s - ahead
+        out_s = np.where(t <= 0.0, s, 0.0)
+        phase = np.mod(np.maximum(t, 0.0), 2.0 * leg)
+        offset = np.where(phase <= leg, -phase, phase - 2.0 * leg)  # back along -unit, then forward again
+        out[1:, j] = np.where((t <= 0.0)[:, None], pos[j] + out_s[:, None] * unit, first + offset[:, None] * unit)
+    return out
+
+
+class PredictivePlanner(Controller):
+    """Space-time planning on predicted pedestrian motion, replanned every step (module docstring).
+
+    Args:
+        horizon: steps the pedestrians are predicted and the field spans.
+        resolution: cell side [m] of the field.
+        sensing_range: agents farther than this [m] are not seen (inf: every agent, as the MPC).
+        margin: clearance [m] the field keeps from a predicted disc at the next step ...
+        margin_growth: ... growing by this [m] per step ahead, for the prediction's error.
+        step_margin: clearance [m] a steered position keeps from a predicted disc.
+        hold, commit: the steering's sequences (see `marl_evo.oracle.steer.steer`).
+        turn_rates, turning_points: the two memories of the crowd's history.
+    """
+
+    observation = None
+
+    def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
+                 margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,
+                 wall_margin: float = 0.02, hold: int = 8, commit: int = 3, turn_rates: bool = True,
+                 turning_points: bool = True, field_resolution: float = 0.2) -> None:
+        if horizon < 2 + hold:
+            raise ValueError(f"predictive: horizon = {horizon} must be at least 2 + hold = {2 + hold}")
+        self.horizon = int(horizon)
+        self.resolution = float(resolution)
+        self.sensing_range = float(sensing_range)
+        self.margin = float(margin)
+        self.margin_growth = float(margin_growth)
+        self.step_margin = float(step_margin)
+        self.wall_margin = float(wall_margin)
+        self.hold = int(hold)
+        self.commit = int(commit)
+        self.turn_rates = bool(turn_rates)
+        self.turning_points = bool(turning_points)
+        self.field_resolution = float(field_resolution)
+        self._memory: dict[str, np.ndarray] | None = None
+        self._static: dict[tuple[int, int], tuple] = {}
+        self._walls: dict[int, tuple] = {}
+        self._offsets = move_offsets(move_widths(self.resolution, 0.2, relaxed=False))
+
+    def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        self._fit(state)
+        m = self._memory
+        for e in np.asarray(envs).tolist():
+            m["vel"][e] = 0.0
+            m["prev"][e] = 0.0
+            m["turns"][e] = 0.0
+            m["n_turns"][e] = 0
+            m["seen"][e] = False
+            m["step"][e] = -1
+            for key in [k for k in self._static if k[0] == e]:
+                del self._static[key]
+            self._walls.pop(e, None)
+
+    def _fit(self, state: WorldState) -> None:
+        e, n = state.pos.shape[:2]
+        m = self._memory
+        if m is None or m["vel"].shape[:2] != (e, n):
+            self._memory = {"vel": np.zeros((e, n, 2)), "prev": np.zeros((e, n, 2)), "turns": np.zeros((e, n, 2, 2)),
+                            "n_turns": np.zeros((e, n), np.int64), "seen": np.zeros((e, n), bool),
+                            "step": np.full(e, -1, np.int64)}
+
+    def _observe(self, state: WorldState, e: int, me: int) -> np.ndarray:
+        """Update the memory of environment ``e`` (once per step) and return which agents are seen."""
+        m = self._memory
+        near = state.present[e].copy()
+        near[me] = False
+        near &= np.hypot(*(state.pos[e] - state.pos[e, me]).T) <= self.sensing_range
+        if m["step"][e] != state.step_count[e]:
+            m["step"][e] = state.step_count[e]
+            dt = float(state.dt[e])
+            v = state.vel[e]
+            old = m["vel"][e]
+            seen = m["seen"][e]
+            dot = (v * old).sum(axis=1)
+            norms = np.hypot(*v.T) * np.hypot(*old.T)
+            back = near & seen & (norms > MIN_SPEED**2) & (dot < -0.5 * norms)
+            for j in np.flatnonzero(back):
+                # it reached the point mid-step and walked back the rest: the extreme point along its old line
+                u = old[j] / math.hypot(*old[j])
+                moved = v[j] * dt
+                depth = 0.5 * (math.hypot(*moved) + moved @ u)
+                m["turns"][e, j, 1] = m["turns"][e, j, 0]
+                m["turns"][e, j, 0] = state.pos[e, j] - moved + depth * u
+                m["n_turns"][e, j] = min(2, m["n_turns"][e, j] + 1)
+            m["prev"][e] = np.where((near & seen)[:, None], old, v)
+            m["vel"][e] = np.where(near[:, None], v, old)
+            m["seen"][e] = seen | near
+        return near
+
+    def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,
+            cost_to_go: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+        """Actions of the masked agents; ``cost_to_go`` as the sampling MPC's (the navigator's plan)."""
+        self._fit(state)
+        actions = np.zeros(state.pos.shape)
+        e_idx, n_idx = np.nonzero(mask)
+        for k, (e, n) in enumerate(zip(e_idx.tolist(), n_idx.tolist())):
+            plan = None if cost_to_go is None else _one(cost_to_go, k, len(e_idx))
+            actions[e, n] = self._act_one(state, e, n, plan)
+        return actions
+
+    def _act_one(self, state: WorldState, e: int, n: int, plan: Callable | None) -> np.ndarray:
+        m = self._memory
+        seen = self._observe(state, e, n)
+        idx = np.flatnonzero(seen)
+        dt = float(state.dt[e])
+        others = predict(state.pos[e, idx], m["vel"][e, idx], m["prev"][e, idx], m["turns"][e, idx],
+                         m["n_turns"][e, idx], dt, self.horizon, self.turn_rates, self.turning_points)
+        radius = float(state.radius[e, n])
+        ped_r = state.radius[e, idx]
+        v_max = float(state.v_max[e, n])
+        step_len = v_max * dt
+        # the window and its cells
+        h = self.resolution
+        reach = self.horizon * step_len + radius + 0.5
+        px, py = float(state.pos[e, n, 0]), float(state.pos[e, n, 1])
+        x0 = math.floor((px - reach) / h) * h
+        y0 = math.floor((py - reach) / h) * h
+        size = int(math.ceil(2 * reach / h)) + 1
+        xs = x0 + (np.arange(size) + 0.5) * h
+        ys = y0 + (np.arange(size) + 0.5) * h
+        cells = np.stack(np.meshgrid(xs, ys), -1).reshape(1, -1, 2)
+        walls = state.walls[e, : state.n_walls[e]]
+        if len(walls):
+            d, _ = segment_distance(cells, walls[None], np.array([len(walls)]))
+            free = (d.reshape(size, size) >= radius + self.wall_margin)
+        else:
+            free = np.ones((size, size), bool)
+        goal = state.goal[e, n]
+        goal_cells = np.hypot(xs[None, :] - goal[0], ys[:, None] - goal[1]) <= 0.3
+        if plan is not None:
+            to_go = plan(cells[0]) / step_len
+        else:
+            to_go = self._static_to_go(state, e, n, cells[0], step_len)
+        terminal = np.where(free.ravel(), np.minimum(np.ceil(to_go), 30000), UNREACHABLE).astype(np.int16)
+        terminal = terminal.reshape(size, size)
+        grow = self.margin + self.margin_growth * np.arange(self.horizon + 1)
+        thresh = np.ascontiguousarray(radius + ped_r[None, :] + grow[:, None])
+        field = np.empty((self.horizon + 1, size, size), np.int16)
+        time_to_go(free, goal_cells, np.ascontiguousarray(others), thresh, x0, y0, h,
+                   _offsets_for(h, step_len, self._offsets), terminal, field)
+        speed, turn, _ = steer(px, py, float(state.heading[e, n]), v_max, float(state.max_turn[e, n]), radius, dt,
+                               SPEEDS, TURNS, self.hold, np.ascontiguousarray(others[: 3 + self.hold]),
+                               np.ascontiguousarray(ped_r, dtype=np.float64),
+                               np.maximum(grow[: 3 + self.hold], self.step_margin),
+                               np.ascontiguousarray(walls), self.wall_margin, float(goal[0]), float(goal[1]), 0.3,
+                               field, 0, terminal, x0, y0, h, 1.0, self.commit)
+        return np.array([speed, turn])
+
+    def _static_to_go(self, state: WorldState, e: int, n: int, points: np.ndarray, step_len: float) -> np.ndarray:
+        """The walls-only distance to the goal at ``points`` [k, 2], in steps (the MPC's navigation field)."""
+        key = (e, n)
+        goal = tuple(state.goal[e, n].tolist())
+        hit = self._static.get(key)
+        if hit is None or hit[0] != goal or hit[1] != state.key[e]:
+            walls = state.walls[e, : state.n_walls[e]]
+            field, origin, res = navigation_field(walls, state.goal[e, n], float(state.radius[e, n]),
+                                                  self.field_resolution, wall_cost=0.0)
+            hit = (goal, state.key[e], field, origin, res)
+            self._static[key] = hit
+        _, _, field, (fx, fy), res = hit
+        hgt, wid = field.shape
+        gx = (points[:, 0] - fx) / res - 0.5
+        gy = (points[:, 1] - fy) / res - 0.5
+        cx = np.clip(np.round(gx), 0, wid - 1).astype(np.int64)
+        cy = np.clip(np.round(gy), 0, hgt - 1).astype(np.int64)
+        outside = res * np.hypot(gx - cx, gy - cy)
+        return (field[cy, cx] + outside) / step_len
+
+
+def _offsets_for(h: float, step_len: float, default: np.ndarray) -> np.ndarray:
+    if abs(step_len - 0.2) < 1e-12:
+        return default
+    return move_offsets(move_widths(h, step_len, relaxed=False))
+
+
+def _one(cost_to_go: Callable[[np.ndarray], np.ndarray], k: int, m: int) -> Callable[[np.ndarray], np.ndarray]:
+    """The cost-to-go of masked agent ``k`` (of ``m``) alone: points [q, 2] -> [q]."""
+
+    def one(points: np.ndarray) -> np.ndarray:
+        batch = np.zeros((m, 1, len(points), 2))
+        batch[k, 0] = points
+        return np.asarray(cost_to_go(batch))[k, 0]
+
+    return one
