@@ -47,6 +47,9 @@ class MatrixResult:
     config: Mapping[str, Any]
     protocol: Protocol
     cells: tuple[tuple[Mapping[str, Any], ...], ...]
+    ceilings: tuple[Mapping[str, Any] | None, ...] = ()
+    """Per column, the ceiling of its episodes (`marl_evo.oracle.summarize_ceilings`); None where the
+    pedestrians may react to the robot (no ceiling exists); empty for a matrix made without them."""
 
     def cell(self, robot: str, pedestrians: str | None) -> Mapping[str, Any]:
         return self.cells[self.robots.index(robot)][self.pedestrians.index(pedestrians)]
@@ -63,6 +66,7 @@ class MatrixResult:
             "config": _safe(dict(self.config)),
             "protocol": self.protocol.to_dict(),
             "cells": [[_safe(dict(c)) for c in row] for row in self.cells],
+            "ceilings": [None if c is None else _safe(dict(c)) for c in self.ceilings],
         }
 
     @classmethod
@@ -74,6 +78,7 @@ class MatrixResult:
             robots=tuple(data["robots"]), pedestrians=tuple(data["pedestrians"]), config=config,
             protocol=Protocol.from_dict(data["protocol"]),
             cells=tuple(tuple(dict(c) for c in row) for row in data["cells"]),
+            ceilings=tuple(None if c is None else dict(c) for c in data.get("ceilings", ())),
         )
 
 
@@ -102,9 +107,11 @@ def run_matrix(
     address: str | None = None,
     out_dir: str | Path | None = None,
     progress: bool = False,
+    ceiling: bool = True,
 ) -> MatrixResult:
     """Evaluate every robot spec against every pedestrian spec ("mix": the config's scripted mix).
-    Bad specs raise ValueError before any episode runs."""
+    Bad specs raise ValueError before any episode runs. ``ceiling``: also the ceiling of each column of
+    scripted walkers (`marl_evo.oracle`), kept in the ceiling cache."""
     if not robots:
         raise ValueError("matrix: no robot policies given")
     if not pedestrians:
@@ -122,7 +129,24 @@ def run_matrix(
     cells = tuple(
         tuple(summarize(records[f"{i}:{j}"]) for j in range(len(columns))) for i in range(len(robots))
     )
-    return MatrixResult(tuple(robots), tuple(columns), config.to_dict(), protocol, cells)
+    ceilings = tuple(_column_ceiling(config, protocol, col) for col in columns) if ceiling else ()
+    return MatrixResult(tuple(robots), tuple(columns), config.to_dict(), protocol, cells, ceilings)
+
+
+def _column_ceiling(config: EnvConfig, protocol: Protocol, column: str | None) -> Mapping[str, Any] | None:
+    """The ceiling of a column's episodes; None for pedestrians that may react to the robot."""
+    from marl_evo.oracle import ReactivePedestrians, summarize_ceilings
+    from marl_evo.oracle.store import kept_ceilings
+    from marl_evo.world.scenario import SCRIPTED_WALKERS
+
+    if column is not None and column not in SCRIPTED_WALKERS:
+        return None
+    seeds = list(range(protocol.seed, protocol.seed + protocol.episodes))
+    try:
+        return summarize_ceilings(kept_ceilings(config, seeds, maps=protocol.maps, map_pool=protocol.map_pool,
+                                                pedestrian_controller=column))
+    except ReactivePedestrians:
+        return None
 
 
 # ------------------------------------------------------------------------------------------ reports
@@ -161,6 +185,20 @@ def to_markdown(result: MatrixResult) -> str:
         return lambda c: f"{c[metric]['mean']:.{digits}f} [{c[metric]['low']:.{digits}f}, {c[metric]['high']:.{digits}f}]"
 
     block("Success (goal, no collision)", rate("success"))
+    if result.ceilings:
+        ceil = [None if c is None else c["certified"] for c in result.ceilings]
+        lines.insert(len(lines) - 1, "| **ceiling** (solvable, certified) | " + " | ".join(
+            "no ceiling (reactive)" if c is None else f"{100 * c['rate']:.0f}% [{100 * c['low']:.0f}-{100 * c['high']:.0f}]"
+            for c in ceil) + " |")
+        lines.extend(["## Success as a fraction of the ceiling", "",
+                      "The success rate over the share of the same episodes a holonomic robot that knows the "
+                      "pedestrians' future solves (docs/ceiling.md); none where the pedestrians react.", "",
+                      "| robot \\ pedestrians | " + " | ".join(cols) + " |", "| --- |" + " ---: |" * len(cols)])
+        for name, row in zip(rows, result.cells):
+            lines.append(f"| {name} | " + " | ".join(
+                "-" if c is None or not c["rate"] else f"{r['success']['rate'] / c['rate']:.2f}"
+                for r, c in zip(row, ceil)) + " |")
+        lines.append("")
     block("Goal reached", rate("reached"))
     block("Collisions per episode (walls + pedestrians)", mean("collisions_per_episode"))
     block("Pedestrian collisions per episode", mean("pedestrian_collisions_per_episode"))

@@ -102,13 +102,15 @@ def episode_ceilings(
     *,
     map_pool: int | None = None,
     map_indices: Sequence[int] | None = None,
+    pedestrian_controller: str | None = None,
     resolution: float = DEFAULT_RESOLUTION,
     refine: int = DEFAULT_REFINE,
     batch: int = 16,
     progress: Any = None,
 ) -> list[EpisodeCeiling]:
     """The ceiling of the episodes of ``config`` with these seeds (as an evaluation draws them, with
-    the same ``map_pool`` or ``map_indices``). ``progress``: an object with ``update(n)`` (e.g. a tqdm
+    the same ``map_pool`` or ``map_indices``; ``pedestrian_controller`` drives every pedestrian, as
+    ``--pedestrian-policy`` does: a scripted walker name, anything else is refused). ``progress``: an object with ``update(n)`` (e.g. a tqdm
     bar), told of every finished episode."""
     _check(resolution, refine)
     config = config.replace(end_on_collision=False)
@@ -117,7 +119,8 @@ def episode_ceilings(
     out: list[EpisodeCeiling] = []
     for i in range(0, len(seeds), batch):
         chunk = seeds[i : i + batch]
-        scenarios = [build_scenario(config, s, map_pool=map_pool, map_index=m)
+        scenarios = [build_scenario(config, s, map_pool=map_pool, map_index=m,
+                                    pedestrian_controller=pedestrian_controller)
                      for s, m in zip(chunk, maps[i : i + batch])]
         futures = record_futures(scenarios)
         for seed, scenario, future in zip(chunk, scenarios, futures):

@@ -30,8 +30,9 @@ def default_cache_dir() -> Path:
 
 
 def _key(config: EnvConfig, map_pool: int | None, maps: tuple[int, int] | None, resolution: float,
-         refine: int) -> str:
+         refine: int, pedestrians: str | None) -> str:
     blob = json.dumps({"config": config.replace(end_on_collision=False).to_dict(), "map_pool": map_pool,
+                       "pedestrians": pedestrians,
                        "maps": maps, "resolution": resolution, "refine": refine, "version": ORACLE_VERSION},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
@@ -56,6 +57,7 @@ def kept_ceilings(
     *,
     map_pool: int | None = None,
     maps: int | None = None,
+    pedestrian_controller: str | None = None,
     resolution: float = DEFAULT_RESOLUTION,
     refine: int = DEFAULT_REFINE,
     cache_dir: str | Path | None = None,
@@ -69,7 +71,8 @@ def kept_ceilings(
     folder.mkdir(parents=True, exist_ok=True)
     seeds = [int(s) for s in seeds]
     first = seeds[0] if seeds else 0  # with maps, episode k = seed - first runs on map k mod maps
-    path = folder / f"{_key(config, map_pool, None if maps is None else (maps, first), resolution, refine)}.jsonl"
+    key = _key(config, map_pool, None if maps is None else (maps, first), resolution, refine, pedestrian_controller)
+    path = folder / f"{key}.jsonl"
     kept = _read(path)
     if progress is not None:
         progress.update(sum(s in kept for s in seeds))
@@ -80,6 +83,7 @@ def kept_ceilings(
                 chunk = todo[i : i + 16]
                 indices = None if maps is None else [(s - first) % maps for s in chunk]
                 for c in episode_ceilings(config, chunk, map_pool=map_pool, map_indices=indices,
+                                          pedestrian_controller=pedestrian_controller,
                                           resolution=resolution, refine=refine):
                     kept[c.seed] = c
                     fh.write(json.dumps(c.to_dict()) + "\n")
