@@ -175,5 +175,6 @@ def space_time_field(problem: Any, resolution: float, margin: float, wall_margin
         terminal = terminal.astype(np.int16)
     out = np.empty((len(ped), *grid.shape), np.int16)
     thresh = np.ascontiguousarray(np.broadcast_to(problem.radius + fut.radius + margin, (len(ped), len(fut.radius))))
-    time_to_go(free, goal_cells, ped, thresh, grid.x0, grid.y0, resolution, offsets, terminal, out)
+    time_to_go(free, goal_cells, ped, thresh, grid.x0, grid.y0, resolution, offsets, terminal, out,
+               float(problem.start[0]), float(problem.start[1]), problem.step_len)
     return out, grid, static

@@ -232,18 +232,31 @@ def time_to_go(
     offsets,  # [M, 2] int (dy, dx): one step's moves between cells
     terminal,  # [H, W] int16: steps to go after the last step of the field (UNREACHABLE: none)
     out,  # [S + 1, H, W] int16, written: steps from (step t0 + s, cell) to the goal
+    cone_x, cone_y, cone_step,  # only cells within cone_step * s (+ 2 cells) of (cone_x, cone_y) at step s
 ):
     """Backward space-time dynamic programming: ``out[s, c]`` is the fewest steps from cell c at step
     t0 + s to a goal cell, moving between cells by ``offsets`` and standing only on cells free at each
-    step; after the field's last step, ``terminal`` (e.g. a static distance to go) takes over."""
+    step; after the field's last step, ``terminal`` (e.g. a static distance to go) takes over. Cells the
+    robot cannot be on at step s (outside its cone of travel from where it is at step t0, of
+    ``cone_step`` per step; inf: no cone) are left UNREACHABLE: nothing reads them."""
     S = ped_pos.shape[0] - 1
     H, W = free_static.shape
     stamp = np.full((H, W), -1, np.int64)
     inf = 32767
     for s in range(S, -1, -1):
         _stamp(stamp, s, ped_pos[s], ped_thresh[s], x0, y0, h, H, W)
-        for y in range(H):
-            for x in range(W):
+        r0, r1, c0, c1 = 0, H - 1, 0, W - 1
+        if cone_step < np.inf:
+            rad = cone_step * s + 2.0 * h
+            r0 = max(0, int(math.floor((cone_y - rad - y0) / h)))
+            r1 = min(H - 1, int(math.ceil((cone_y + rad - y0) / h)))
+            c0 = max(0, int(math.floor((cone_x - rad - x0) / h)))
+            c1 = min(W - 1, int(math.ceil((cone_x + rad - x0) / h)))
+            for y in range(H):
+                for x in range(W):
+                    out[s, y, x] = inf
+        for y in range(r0, r1 + 1):
+            for x in range(c0, c1 + 1):
                 if not free_static[y, x] or stamp[y, x] == s:
                     out[s, y, x] = inf
                 elif goal_cells[y, x]:

@@ -87,6 +87,18 @@ def steer(
         h1 = heading + w1
         x1 = px + v1 * dt * math.cos(h1)
         y1 = py + v1 * dt * math.sin(h1)
+        first_safe = _point_wall(x1, y1, walls, cand, nc) >= radius + wall_margin
+        if first_safe:
+            for p in range(ped_pos.shape[1]):
+                if math.hypot(x1 - ped_pos[1, p, 0], y1 - ped_pos[1, p, 1]) - radius - ped_r[p] < ped_margin[1]:
+                    first_safe = False
+                    break
+        if not first_safe:
+            if UNSAFE + horizon * 1.0e3 < best_score:
+                best_score = UNSAFE + horizon * 1.0e3
+                best_speed = v1
+                best_turn = w1
+            continue
         for a2 in range(n_s * n_t):
             v2 = speeds[a2 // n_t] * v_max
             w2 = turns[a2 % n_t] * max_turn

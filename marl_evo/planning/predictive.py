@@ -222,11 +222,7 @@ class PredictivePlanner(Controller):
         ys = y0 + (np.arange(size) + 0.5) * h
         cells = np.stack(np.meshgrid(xs, ys), -1).reshape(1, -1, 2)
         walls = state.walls[e, : state.n_walls[e]]
-        if len(walls):
-            d, _ = segment_distance(cells, walls[None], np.array([len(walls)]))
-            free = (d.reshape(size, size) >= radius + self.wall_margin)
-        else:
-            free = np.ones((size, size), bool)
+        free = self._free_window(state, e, radius, reach, x0, y0, size)
         goal = state.goal[e, n]
         goal_cells = np.hypot(xs[None, :] - goal[0], ys[:, None] - goal[1]) <= 0.3
         if plan is not None:
@@ -239,7 +235,7 @@ class PredictivePlanner(Controller):
         thresh = np.ascontiguousarray(radius + ped_r[None, :] + grow[:, None])
         field = np.empty((self.horizon + 1, size, size), np.int16)
         time_to_go(free, goal_cells, np.ascontiguousarray(others), thresh, x0, y0, h,
-                   _offsets_for(h, step_len, self._offsets), terminal, field)
+                   _offsets_for(h, step_len, self._offsets), terminal, field, px, py, step_len)
         speed, turn, _ = steer(px, py, float(state.heading[e, n]), v_max, float(state.max_turn[e, n]), radius, dt,
                                SPEEDS, TURNS, self.hold, np.ascontiguousarray(others[: 3 + self.hold]),
                                np.ascontiguousarray(ped_r, dtype=np.float64),
@@ -247,6 +243,37 @@ class PredictivePlanner(Controller):
                                np.ascontiguousarray(walls), self.wall_margin, float(goal[0]), float(goal[1]), 0.3,
                                field, 0, terminal, x0, y0, h, 1.0, self.commit)
         return np.array([speed, turn])
+
+    def _free_window(self, state: WorldState, e: int, radius: float, reach: float, x0: float, y0: float,
+                     size: int) -> np.ndarray:
+        """[size, size] cells of the window at (x0, y0) that keep ``wall_margin`` from the walls, read from
+        the environment's wall-distance grid (one per episode, on the same lattice of cell side h)."""
+        h = self.resolution
+        walls = state.walls[e, : state.n_walls[e]]
+        if len(walls) == 0:
+            return np.ones((size, size), bool)
+        hit = self._walls.get(e)
+        if hit is None or hit[0] != state.key[e]:
+            lo = walls.reshape(-1, 2).min(axis=0) - reach - 2 * h
+            hi = walls.reshape(-1, 2).max(axis=0) + reach + 2 * h
+            gx0 = math.floor(lo[0] / h) * h
+            gy0 = math.floor(lo[1] / h) * h
+            wid = int(math.ceil((hi[0] - gx0) / h))
+            hgt = int(math.ceil((hi[1] - gy0) / h))
+            xs = gx0 + (np.arange(wid) + 0.5) * h
+            ys = gy0 + (np.arange(hgt) + 0.5) * h
+            d, _ = segment_distance(np.stack(np.meshgrid(xs, ys), -1).reshape(1, -1, 2), walls[None],
+                                    np.array([len(walls)]))
+            hit = (state.key[e], gx0, gy0, d.reshape(hgt, wid))
+            self._walls[e] = hit
+        _, gx0, gy0, dist = hit
+        c0 = int(round((x0 - gx0) / h))
+        r0 = int(round((y0 - gy0) / h))
+        out = np.ones((size, size), bool)  # beyond the grid: far from every wall
+        rs = slice(max(r0, 0), min(r0 + size, dist.shape[0]))
+        cs = slice(max(c0, 0), min(c0 + size, dist.shape[1]))
+        out[rs.start - r0 : rs.stop - r0, cs.start - c0 : cs.stop - c0] = dist[rs, cs] >= radius + self.wall_margin
+        return out
 
     def _static_to_go(self, state: WorldState, e: int, n: int, points: np.ndarray, step_len: float) -> np.ndarray:
         """The walls-only distance to the goal at ``points`` [k, 2], in steps (the MPC's navigation field)."""

@@ -54,6 +54,18 @@ def set_metrics(records_by_config: Mapping[str, Sequence[Mapping[str, Any]]]) ->
     }
 
 
+def ceiling_metrics(ceilings_by_config: Mapping[str, Sequence[Any]]) -> dict[str, float]:
+    """The ceiling of a set (`marl_evo.oracle.EpisodeCeiling` per episode, by config) in the figures of
+    `set_metrics`: the certified solvable share over the episodes and on the worst tenth of configs, and
+    the proven upper bound."""
+    per_config = sorted(sum(c.solvable is True for c in cs) / len(cs) for cs in ceilings_by_config.values())
+    worst = max(1, math.ceil(0.1 * len(per_config)))
+    episodes = [c for cs in ceilings_by_config.values() for c in cs]
+    n = len(episodes)
+    return {"success": sum(c.solvable is True for c in episodes) / n, "worst10": sum(per_config[:worst]) / worst,
+            "proven": sum(c.solvable is not False for c in episodes) / n, "episodes": n}
+
+
 BOUNDS = {"success": (0.0, 1.0), "worst10": (0.0, 1.0), "reach": (0.0, 1.0), "collisions": (0.0, math.inf)}
 """Where a figure can lie: a t interval over few seeds is clipped to it."""
 
@@ -66,8 +78,10 @@ def _over_seeds(values: Sequence[float], metric: str = "") -> dict[str, Any]:
 
 def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any], candidates: Mapping[str, Any],
                  validation: Mapping[str, Any], chosen: Mapping[str, str], test: Mapping[str, Any],
-                 baselines: Mapping[str, str], validation_set: Any, test_sets: Sequence[Any]) -> dict[str, Any]:
-    """Plain data of the whole study (what `write_report` writes)."""
+                 baselines: Mapping[str, str], validation_set: Any, test_sets: Sequence[Any],
+                 ceilings: Mapping[str, Mapping[str, Sequence[Any]]] | None = None) -> dict[str, Any]:
+    """Plain data of the whole study (what `write_report` writes); ``ceilings``: per test set and config,
+    the ceiling of every episode (`marl_evo.oracle`)."""
     set_names = [s.name for s in test_sets]
     run_data: dict[str, Any] = {}
     for key in runs:
@@ -105,6 +119,7 @@ def build_report(study: Any, runs: Mapping[str, Any], trained: Mapping[str, Any]
         "runs": run_data,
         "methods": methods,
         "baselines": base,
+        "ceilings": {} if ceilings is None else {name: ceiling_metrics(c) for name, c in ceilings.items()},
     }
 
 
@@ -129,15 +144,32 @@ def to_markdown(data: Mapping[str, Any], figure: str = "curves.png") -> str:
                  "range]; baselines (not trained here): one policy, no interval. Run wall times: the run's last "
                  "uninterrupted part (a run resumed after a kill counts from its resume).")
     lines.append("")
+    ceilings = data.get("ceilings") or {}
     for s in (n for n in sets if n != "validation"):
+        ceil = ceilings.get(s)
         lines.append(f"### {SET_TITLES.get(s, s)}")
         lines.append("")
-        lines.append("| method | " + " | ".join(title for _, title in METRICS) + " |")
-        lines.append("|---" * (len(METRICS) + 1) + "|")
+        if ceil is not None:
+            lines.append(f"Ceiling of these episodes (docs/ceiling.md): {ceil['success']:.2f} solvable (certified; at "
+                         f"most {ceil['proven']:.2f}), {ceil['worst10']:.2f} on the worst 10% of configs. Last column: "
+                         "success as a fraction of the certified ceiling.")
+            lines.append("")
+        extra = " | of ceiling" if ceil is not None else ""
+        lines.append("| method | " + " | ".join(title for _, title in METRICS) + extra + " |")
+        lines.append("|---" * (len(METRICS) + 1 + (ceil is not None)) + "|")
+
+        def share(value: float) -> str:
+            return "" if ceil is None else (f" | {value / ceil['success']:.2f}" if ceil["success"] else " | -")
+
         for name, per_set in data["methods"].items():
-            lines.append(f"| {name} | " + " | ".join(_cell(per_set[s][m]) for m, _ in METRICS) + " |")
+            lines.append(f"| {name} | " + " | ".join(_cell(per_set[s][m]) for m, _ in METRICS)
+                         + share(per_set[s]["success"]["mean"]) + " |")
         for label, per_set in data["baselines"].items():
-            lines.append(f"| {spec_label(label, checkpoint=True)} (baseline) | " + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + " |")
+            lines.append(f"| {spec_label(label, checkpoint=True)} (baseline) | "
+                         + " | ".join(f"{per_set[s][m]:.2f}" for m, _ in METRICS) + share(per_set[s]["success"]) + " |")
+        if ceil is not None:
+            lines.append(f"| **ceiling** (solvable, certified) | {ceil['success']:.2f} | {ceil['worst10']:.2f} | - | - | -"
+                         " | 1.00 |")
         lines.append("")
     lines.append("### Training runs")
     lines.append("")

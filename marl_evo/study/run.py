@@ -261,10 +261,21 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
     test = evaluate(test_policies, tests, out / "test.jsonl", num_envs=study.eval_num_envs, executor=executor,
                     workers=workers, address=address, progress=not quiet, desc="test")
 
-    data = build_report(study, runs, trained, candidates, val, chosen, test, baselines, validation, tests)
+    ceilings = test_ceilings(tests, out / "ceiling", say)
+    data = build_report(study, runs, trained, candidates, val, chosen, test, baselines, validation, tests, ceilings)
     paths = write_report(data, out)
     say("wrote " + ", ".join(str(p) for p in paths.values()))
     return data
+
+
+def test_ceilings(sets: Sequence[EvalSet], cache: Path, say: Any = None) -> dict[str, dict[str, list]]:
+    """The ceiling of every episode of the test sets (`marl_evo.oracle`), kept in ``cache``."""
+    from marl_evo.oracle.store import kept_ceilings
+
+    if say is not None:
+        say(f"ceiling: {sum(s.episodes for s in sets)} test episodes")
+    return {s.name: {name: kept_ceilings(config, list(s.seeds), cache_dir=cache) for name, config in s.configs}
+            for s in sets}
 
 
 def _train_all(runs: Mapping[str, Mapping[str, Any]], store: ChunkStore, executor: str, workers: int | None,
