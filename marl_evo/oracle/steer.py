@@ -6,7 +6,8 @@ wall or come closer than a margin to a pedestrian where the pedestrians will be 
 predicted by the predictive planner), and takes the first action of the sequence with the fewest steps
 to the goal: the steps it rolls out plus the field's time to go where its safe part ends (a wall or a
 pedestrian ahead cuts a sequence short; the steps cut off count as spent). A sequence must stay safe
-for ``commit`` steps; ties go to the sequence that keeps the most room from the pedestrians. With no such sequence it takes
+for ``commit`` steps; ties go to the sequence that keeps the most room from the pedestrians, then to
+the one that does not wait first. With no such sequence it takes
 the one that stays safe longest. Turning a holonomic field into the actions of a robot that turns at a limited rate this way
 needs no replanning: the field covers every cell and step.
 """
@@ -149,7 +150,9 @@ def steer(
                     score = 1.0e6 + math.hypot(lx - goal_x, ly - goal_y)
                 if safe_steps < commit:
                     score += 1.0e4 * (commit - safe_steps)
-            score += 0.5 * (1.0 - room / room_cap)
+            # ties (the field counts whole steps on its grid): more room from the pedestrians, then not
+            # waiting (a sequence that waits first often ends on a cell of the same count)
+            score += 0.3 * (1.0 - room / room_cap) + 0.2 * (1.0 - v1 / v_max)
             if score < best_score:
                 best_score = score
                 best_speed = v1

@@ -225,8 +225,12 @@ class PredictivePlanner(Controller):
         free = self._free_window(state, e, radius, reach, x0, y0, size)
         goal = state.goal[e, n]
         goal_cells = np.hypot(xs[None, :] - goal[0], ys[:, None] - goal[1]) <= 0.3
-        if plan is not None:
-            to_go = plan(cells[0]) / step_len
+        if plan is not None:  # the plan's cost-to-go on every third cell (it varies slowly), spread to the rest
+            pick = np.minimum(np.arange(0, size, 3) + 1, size - 1)
+            coarse = cells[0].reshape(size, size, 2)[np.ix_(pick, pick)]
+            cost = plan(coarse.reshape(-1, 2)).reshape(len(pick), len(pick))
+            spread = np.arange(size) // 3
+            to_go = cost[np.ix_(spread, spread)].ravel() / step_len
         else:
             to_go = self._static_to_go(state, e, n, cells[0], step_len)
         terminal = np.where(free.ravel(), np.minimum(np.ceil(to_go), 30000), UNREACHABLE).astype(np.int16)

@@ -1,0 +1,108 @@
+"""The predictive planner: its predictions of scripted walkers, and that it drives within its limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from marl_evo.config import EnvConfig, paper_ranges
+from marl_evo.evaluation.rollout import run_seeds
+from marl_evo.oracle import record_futures
+from marl_evo.planning.predictive import PredictivePlanner, predict
+from marl_evo.policies.registry import load
+from marl_evo.simulation import CrowdSimulation
+from marl_evo.world.scenario import build_scenario
+
+
+def test_a_steady_turn_is_predicted_on_its_circle():
+    omega, speed, dt = 0.1, 1.0, 0.2
+    angles = omega * np.arange(-1, 30)
+    vel = speed * np.stack([np.cos(angles), np.sin(angles)], -1)
+    pos = np.cumsum(vel * dt, axis=0)
+    out = predict(pos[1][None], vel[1][None], vel[0][None], np.zeros((1, 2, 2)), np.zeros(1, np.int64), dt, 20)
+    np.testing.assert_allclose(out[:, 0], pos[1:22], atol=1e-9)
+    straight = predict(pos[1][None], vel[1][None], vel[0][None], np.zeros((1, 2, 2)), np.zeros(1, np.int64), dt, 20,
+                       turn_rates=False)
+    assert np.hypot(*(straight[-1, 0] - pos[21])) > 1.0  # constant velocity leaves the circle
+
+
+def test_a_pacing_walker_is_predicted_to_turn_back_at_its_turning_points():
+    a, b = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    pos, vel, prev = np.array([[1.0, 0.0]]), np.array([[-1.0, 0.0]]), np.array([[-1.0, 0.0]])
+    turns = np.array([[b, a]])
+    out = predict(pos, vel, prev, turns, np.array([2]), 0.2, 30)
+    # 1 m to a, then 4 m back towards b: after 2 s (10 steps) it stands 1 m past a, at x = 1
+    np.testing.assert_allclose(out[5, 0], [0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(out[10, 0], [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(out[30, 0], [4.0 - 1.0, 0.0], atol=1e-9)
+
+
+def test_its_memory_predicts_the_linear_walkers_of_a_real_episode():
+    """After watching a crowd of linear walkers for 20 s, the remembered turning points predict where
+    they are 3 s later better than constant velocity does."""
+    config = paper_ranges().moderate().replace(room_number=0, pedestrian_policy=0.0, pedestrian_number=10,
+                                               end_on_collision=False)
+    scenario = build_scenario(config, 3)
+    truth = record_futures([scenario])[0].positions
+    ctrl = PredictivePlanner()
+    sim = CrowdSimulation(config, 1, controllers={"p": ctrl}, robot_controller="static")
+    sim.reset([3])
+    ctrl.reset(sim.state, np.array([0]))
+    for _ in range(100):
+        sim.step()
+        ctrl._observe(sim.state, 0, 0)
+    m = ctrl._memory
+    idx = np.arange(1, sim.state.present[0].sum())
+    args = (sim.state.pos[0, idx], m["vel"][0, idx], m["prev"][0, idx], m["turns"][0, idx], m["n_turns"][0, idx], 0.2, 15)
+    remembered = predict(*args)
+    constant = predict(*args, turn_rates=False, turning_points=False)
+    err = lambda p: np.hypot(*(p[15] - truth[115]).T).mean()  # noqa: E731
+    assert (m["n_turns"][0, idx] == 2).sum() >= 5
+    assert err(remembered) < 0.5 * err(constant)
+
+
+def test_predictive_drives_within_the_robot_limits_and_reaches_goals():
+    config = paper_ranges().easiest().replace(pedestrian_number=10)
+    records = run_seeds(config, "predictive", list(range(8)))
+    assert sum(r.success for r in records) >= 6
+    wp = run_seeds(config, "wp+predictive", list(range(4)))
+    assert sum(r.reached for r in wp) >= 3
+
+
+def test_predictive_is_deterministic_and_bounded():
+    config = paper_ranges().moderate().replace(end_on_collision=False)
+    policy = load("predictive")
+    outs = []
+    for _ in range(2):
+        ctrl = policy.as_controller()
+        sim = CrowdSimulation(config, 2, controllers={"p": ctrl}, robot_controller="p")
+        sim.reset([5, 6])
+        acts = []
+        for _ in range(15):
+            mask = np.zeros(sim.state.pos.shape[:2], bool)
+            mask[:, 0] = True
+            a = ctrl.act(sim.state, mask, None)
+            acts.append(a[:, 0].copy())
+            sim.step()
+        outs.append(np.array(acts))
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert (outs[0][..., 0] >= 0).all() and (outs[0][..., 0] <= config.robot_speed + 1e-12).all()
+    assert (np.abs(outs[0][..., 1]) <= config.robot_max_turn + 1e-12).all()
+
+
+def test_horizon_shorter_than_the_steering_is_an_error():
+    with pytest.raises(ValueError, match="horizon"):
+        PredictivePlanner(horizon=4, hold=8)
+
+
+def test_the_oracle_with_the_robot_turn_limit_solves_most_certified_episodes():
+    from marl_evo.oracle import episode_ceilings
+    from marl_evo.oracle.ceiling import against_ceiling
+
+    config = EnvConfig.from_toml("envs/paper_moderate.toml")
+    seeds = list(range(12))
+    read = against_ceiling([r.success for r in run_seeds(config, "oracle", seeds)], episode_ceilings(config, seeds))
+    assert read["successes_ruled_out"] == 0 and read["of_ceiling"] >= 0.75
+    assert math.isfinite(read["success"])
