@@ -15,8 +15,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
     from marl_evo.evaluation.rollout import format_summary, run_seeds, summarize
 
-    config_files = args.config or [None]
-    configs = [EnvConfig() if path is None else EnvConfig.from_toml(path) for path in config_files]
+    if args.set is not None:
+        config_files, configs = _set_configs(args)
+    else:
+        config_files = args.config or [None]
+        configs = [EnvConfig() if path is None else EnvConfig.from_toml(path) for path in config_files]
     if args.episodes < 1:
         raise ValueError(f"--episodes {args.episodes}: expected a positive integer")
     if args.seed < 0:
@@ -82,6 +85,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             report["ceiling"] = runs[0]["ceiling"]
     else:
         report.update(summary=summarize(everything), runs=runs)
+        if args.ceiling:
+            from marl_evo.oracle.ceiling import against_ceiling, summarize_ceilings
+
+            kept = [c for run in runs for c in run["_ceilings"]]
+            report["ceiling"] = dict(against_ceiling([r.success for r in everything], kept),
+                                     summary=summarize_ceilings(kept))
+    for run in runs:
+        run.pop("_ceilings", None)
+    if args.set is not None:
+        report["set"] = args.set
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(_json_safe(report), fh, indent=1)
@@ -97,7 +110,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                   f"PerfScore {s['perfscore']['mean']:.3f}")
         print("all configs:")
     print(format_summary(report["summary"]))
-    for run in runs if args.ceiling else []:
+    shown = [] if not args.ceiling else (runs if len(runs) == 1 else [{"config_file": "all configs", **report}])
+    for run in shown:
         c = run["ceiling"]
         print(f"ceiling ({run['config_file'] or 'built-in defaults'}): {100 * c['ceiling']:.1f}% solvable "
               f"(certified; at most {100 * c['ceiling_proven']:.1f}%); success {100 * c['success']:.1f}% = "
@@ -109,6 +123,26 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _set_configs(args: argparse.Namespace):
+    """``--set STUDY_TOML:NAME``: the configs (named as in the study) and episode seeds of a study's set;
+    they replace --config, --episodes and --seed."""
+    from marl_evo.study.config import load_study
+    from marl_evo.study.sets import evaluation_sets
+
+    path, _, name = args.set.rpartition(":")
+    if not path or not name:
+        raise ValueError(f"--set {args.set}: expected STUDY_TOML:NAME, e.g. curricula/study.toml:uniform")
+    if args.config:
+        raise ValueError("give --set or --config, not both")
+    validation, tests = evaluation_sets(load_study(path))
+    sets = {s.name: s for s in (validation, *tests)}
+    if name not in sets:
+        raise ValueError(f"--set {args.set}: the study has no set {name!r}; expected one of {sorted(sets)}")
+    chosen = sets[name]
+    args.episodes, args.seed = len(chosen.seeds), chosen.seeds[0]
+    return [n for n, _ in chosen.configs], [c for _, c in chosen.configs]
+
+
 def _add_ceiling(run: dict, config, records, args: argparse.Namespace) -> None:
     """The ceiling of the same episodes beside the run's figures, and ``solvable`` in every episode."""
     from marl_evo.oracle.ceiling import against_ceiling, summarize_ceilings
@@ -118,6 +152,7 @@ def _add_ceiling(run: dict, config, records, args: argparse.Namespace) -> None:
     ceilings = kept_ceilings(config, seeds, map_pool=args.map_pool, maps=args.maps, cache_dir=args.ceiling_cache)
     run["ceiling"] = dict(against_ceiling([r.success for r in records], ceilings),
                           summary=summarize_ceilings(ceilings))
+    run["_ceilings"] = ceilings
     for episode, c in zip(run["episodes"], ceilings):
         episode["solvable"] = c.solvable
 
@@ -198,6 +233,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--trajectories", default=None,
                    help="record every agent's trajectory and write them to this .npz (runs in this process)")
     p.add_argument("--out", default=None, help="keep finished chunks in this folder, so that a rerun resumes")
+    p.add_argument("--set", default=None,
+                   help="STUDY_TOML:NAME: the configs and episode seeds of one of a study's sets (validation, "
+                   "uniform, hardest, out_of_range), instead of --config/--episodes/--seed")
     p.add_argument("--ceiling", action="store_true",
                    help="also decide which of the same episodes can be solved at all (as `marl-evo ceiling`): "
                    "the success rate beside the ceiling and as a fraction of it, and 'solvable' per episode")

@@ -61,3 +61,34 @@ def test_ceiling_rejects_bad_arguments(tmp_path, capsys):
     assert main(["ceiling", "--resolution", "2", "--no-progress", "--cache", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--episodes 0" in err and "resolution = 2.0" in err
+
+
+def test_evaluate_on_a_study_set_with_its_ceiling(tmp_path, capsys):
+    """``--set STUDY:NAME`` runs the set's configs on its seeds; the ceiling is pooled over them."""
+    import re
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    body = (repo / "curricula" / "study.toml").read_text()
+    for name in ("training", "ranges"):
+        body = body.replace(f'{name} = "../', f'{name} = "{repo}/')
+    body = body.replace('curriculum = "', f'curriculum = "{repo}/curricula/')
+    body = re.sub(r"(\[test.uniform\][^\[]*?)configs = \d+", r"\1configs = 2", body)
+    body = re.sub(r"(\[test.uniform\][^\[]*?)episodes = \d+", r"\1episodes = 2", body)
+    study = tmp_path / "study.toml"
+    study.write_text(body)
+    out = tmp_path / "set.json"
+    assert main(["evaluate", "--policy", "straight", "--set", f"{study}:uniform", "--ceiling",
+                 "--ceiling-cache", str(tmp_path / "cache"), "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["seeds"] == [600_000, 600_001] and [r["config_file"] for r in report["runs"]] == ["uniform-0", "uniform-1"]
+    assert report["ceiling"]["summary"]["episodes"] == 4
+    assert all(e["solvable"] in (True, False, None) for r in report["runs"] for e in r["episodes"])
+    assert "ceiling (all configs)" in capsys.readouterr().out
+
+
+def test_evaluate_set_argument_errors(capsys):
+    assert main(["evaluate", "--policy", "straight", "--set", "curricula/study.toml:nope"]) == 2
+    assert main(["evaluate", "--policy", "straight", "--set", "nocolon"]) == 2
+    err = capsys.readouterr().err
+    assert "no set 'nope'" in err and "expected STUDY_TOML:NAME" in err
