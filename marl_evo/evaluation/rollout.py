@@ -31,6 +31,7 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.policies.registry import RobotPolicy, load
 from marl_evo.simulation import CrowdSimulation
+from marl_evo.stats import mean_interval, wilson_interval
 from marl_evo.threads import limit_threads
 from marl_evo.world.state import ROBOT
 
@@ -47,7 +48,6 @@ __all__ = [
     "wilson_interval",
 ]
 
-Z95 = 1.959963984540054
 NEAR_DISTANCE = 0.3
 """Clearance [m] to another agent counted as "near" (PerfScore's pedestrian distance)."""
 
@@ -319,33 +319,6 @@ class _TrajectoryBuffer:
 
 
 # ---------------------------------------------------------------------------------------- statistics
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial rate (95% by default)."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return (low, high)
-
-
-def mean_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
-    """(mean, low, high): the mean with its Student-t interval (one value: the mean, no width)."""
-    x = np.asarray(values, dtype=np.float64)
-    if len(x) == 0:
-        return (math.nan, math.nan, math.nan)
-    m = float(x.mean())
-    if len(x) == 1:
-        return (m, m, m)
-    from scipy import stats
-
-    half = float(stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
-    return (m, m - half, m + half)
-
-
 def _rate(flags: Sequence[bool]) -> dict[str, float]:
     k, n = int(sum(flags)), len(flags)
     low, high = wilson_interval(k, n)

@@ -25,6 +25,7 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.oracle.future import PedestrianFuture, record_futures
 from marl_evo.oracle.solve import CAUSES, Problem, search
+from marl_evo.stats import wilson_interval
 from marl_evo.world.scenario import Scenario, build_scenario
 
 DEFAULT_RESOLUTION = 0.05
@@ -153,8 +154,6 @@ def _check(resolution: float, refine: int) -> None:
 def summarize_ceilings(ceilings: Sequence[EpisodeCeiling]) -> dict[str, Any]:
     """Solvable fractions (certified: the lower bound; proven: one minus the proven-unsolvable
     fraction, the upper bound) with 95% Wilson intervals, walls alone, arrivals and causes."""
-    from marl_evo.evaluation.rollout import wilson_interval  # lazy: evaluation sits above the oracle
-
     n = len(ceilings)
 
     def rate(k: int) -> dict[str, float]:
