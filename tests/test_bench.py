@@ -62,5 +62,6 @@ def test_oracle_rows():
     from marl_evo.bench import oracle
 
     rows = oracle.rows(quick=True)
-    assert len(rows) == 2 and all(unit == "s/episode" and 0 < value < 60 for _, value, unit in rows)
+    assert len(rows) == 3 and all(unit == "s/episode" and 0 < value < 60 for _, value, unit in rows[:2])
+    assert rows[2][2] == "ms" and 0 < rows[2][1] < 1000
     assert rows[1][1] <= rows[0][1]  # recording the future is part of the whole
