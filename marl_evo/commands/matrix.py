@@ -18,9 +18,10 @@ DEFAULT_PEDESTRIANS = ("static", "linear", "circle", "random_walk", "social_forc
 
 
 def default_robots() -> list[str]:
-    """straight, the classical MPC, GA3C-CADRL if its checkpoint is found, and every shipped policy."""
+    """straight, the classical MPC, the predictive planner, the oracle (a reference: it knows the
+    future), GA3C-CADRL if its checkpoint is found, and every shipped policy."""
     ga3c = find_ga3c()
-    return ["straight", "mpc", *([ga3c] if ga3c else []), *shipped_policies()]
+    return ["straight", "mpc", "predictive", "oracle", *([ga3c] if ga3c else []), *shipped_policies()]
 
 
 def default_pedestrians() -> list[str]:
@@ -63,7 +64,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "or the time limit. Writes OUT/matrix.json, .md and a heat-map .png; rerunning resumes.",
     )
     p.add_argument("--robots", default=None,
-                   help="comma-separated robot policy specs (default: straight, mpc, GA3C-CADRL if found, shipped policies)")
+                   help="comma-separated robot policy specs (default: straight, mpc, predictive, oracle, GA3C-CADRL if "
+                   "found, shipped policies)")
     p.add_argument("--pedestrians", default=None,
                    help="comma-separated pedestrian controllers (default: static, linear, circle, random_walk, "
                    "social_force, GA3C-CADRL if found, mix)")

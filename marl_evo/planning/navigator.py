@@ -127,12 +127,19 @@ class WaypointNavigator(Controller):
         """[E, N, 2] the last global plan goals, likewise."""
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        self._clear(state, envs)
+        self.inner.reset(state, envs)
+
+    def load_episodes(self, state: WorldState, envs: np.ndarray, scenarios: Any) -> None:
+        self._clear(state, envs)
+        self.inner.load_episodes(state, envs, scenarios)
+
+    def _clear(self, state: WorldState, envs: np.ndarray) -> None:
         self.planner.reset(envs)
         self.standing.reset(envs)
         if self.waypoints is not None and self.waypoints.shape[:2] == state.pos.shape[:2]:
             self.waypoints[envs] = np.nan
             self.plan_goals[envs] = np.nan
-        self.inner.reset(state, envs)
 
     def state_dict(self) -> dict[str, Any]:
         """The plans, the standing tracker and the last waypoints as plain data (exact resume; the wrapped

@@ -20,6 +20,8 @@ With the defaults (no noise, exact velocities) nothing is wrapped: observations 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -133,10 +135,17 @@ class EstimatedSensing(Controller):
         self._estimate: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        self._clear(envs)
+        self.inner.reset(state, envs)
+
+    def load_episodes(self, state: WorldState, envs: np.ndarray, scenarios: Sequence[Any]) -> None:
+        self._clear(envs)
+        self.inner.load_episodes(state, envs, scenarios)
+
+    def _clear(self, envs: np.ndarray) -> None:
         self.kalman.reset(envs)
         if self._seen is not None:
             self._seen[np.asarray(envs, dtype=np.int64)] = -1
-        self.inner.reset(state, envs)
 
     def estimates(self, state: WorldState) -> tuple[np.ndarray, np.ndarray]:
         """(positions, velocities) [E, N, 2] of every agent as this step's sensing gives them (measured
