@@ -16,6 +16,18 @@ def shared_dir() -> Path:
     return Path(os.environ.get("MARL_EVO_SHARED", REPO_ROOT.parent / "shared"))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _ceiling_cache(tmp_path_factory):
+    """Kept ceilings go to a folder of the test session, never to the user's cache."""
+    old = os.environ.get("MARL_EVO_CACHE")
+    os.environ["MARL_EVO_CACHE"] = str(tmp_path_factory.mktemp("marl-evo-cache"))
+    yield
+    if old is None:
+        os.environ.pop("MARL_EVO_CACHE", None)
+    else:
+        os.environ["MARL_EVO_CACHE"] = old
+
+
 @pytest.fixture(scope="session")
 def ga3c_dir() -> Path:
     path = shared_dir() / "ga3c_cadrl"

@@ -32,7 +32,7 @@ DEFAULT_RESOLUTION = 0.05
 """Cell side [m] of the first search."""
 DEFAULT_REFINE = 1
 """Halvings of the cell side tried on the episodes whose two bounds differ."""
-ORACLE_VERSION = 1
+ORACLE_VERSION = 2
 """Bumped whenever an answer of the oracle could change, so that kept results are not reused."""
 
 

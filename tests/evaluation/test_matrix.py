@@ -79,6 +79,11 @@ def test_matrix_cells_and_reports(tmp_path):
     assert "| mpc |" in text and "mix" in text and paths["png"].stat().st_size > 1000
     assert label("ga3c-cadrl:/x/network_01900000") == "GA3C-CADRL" and label("runs/ppo/policy.pt") == "ppo"
     assert "Success" in to_markdown(result)
+    # the ceiling of each column of scripted walkers; none for the reacting social force crowd
+    static, social, mix = result.ceilings
+    assert social is None and static["episodes"] == mix["episodes"] == 4
+    assert back.ceilings[0]["certified"]["count"] == static["certified"]["count"]
+    assert "**ceiling**" in text and "no ceiling (reactive)" in text and "fraction of the ceiling" in text
 
 
 def test_matrix_bad_input():
