@@ -38,11 +38,10 @@ class OracleController(Controller):
     observation = None
 
     def __init__(self, resolution: float = DEFAULT_RESOLUTION, refine: int = DEFAULT_REFINE,
-                 replan_distance: float = 0.1, replan_every: int = 5, margins: tuple[float, ...] = (0.0,),
+                 replan_distance: float = 0.1, replan_every: int = 5,
                  field_resolution: float = 0.1, field_margin: float = 0.0, wall_margin: float = 0.02,
                  ped_margin: float = 0.02, hold: int = 8, commit: int = 3) -> None:
         self.commit = int(commit)
-        self.margins = tuple(float(m) for m in margins)
         self.field_resolution = float(field_resolution)
         self.field_margin = float(field_margin)
         self.wall_margin = float(wall_margin)
@@ -76,19 +75,9 @@ class OracleController(Controller):
                 self._paths.pop(env, None)
 
     def _plan(self, problem: Any, t0: int) -> np.ndarray:
-        """The certified path with the largest margin (an inflated disc) that still arrives, else the
-        plain one: a robot that cannot follow the path exactly keeps some room for its error."""
-        plain = None
-        for margin in self.margins:
-            inflated = replace(problem, radius=problem.radius + margin) if margin else problem
-            path, arrives = certified_path(inflated, t0, resolution=self.resolution, refine=self.refine)
-            if arrives:
-                return path
-            if not margin:
-                plain = path
-        if plain is None:
-            plain, _ = certified_path(problem, t0, resolution=self.resolution, refine=self.refine)
-        return plain
+        """The certified path from the robot's state at step ``t0`` (see `certified_path`)."""
+        path, _ = certified_path(problem, t0, resolution=self.resolution, refine=self.refine)
+        return path
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         out = np.zeros(state.pos.shape)
