@@ -18,10 +18,11 @@ DEFAULT_PEDESTRIANS = ("static", "linear", "circle", "random_walk", "social_forc
 
 
 def default_robots() -> list[str]:
-    """straight, the classical MPC, the predictive planner, the oracle (a reference: it knows the
-    future), GA3C-CADRL if its checkpoint is found, and every shipped policy."""
+    """straight, the classical MPC, the predictive planner, GA3C-CADRL if its checkpoint is found, and
+    every shipped policy. (The oracle, which knows the walkers' future, has no future to know among the
+    default columns' reacting pedestrians; give it with scripted columns only.)"""
     ga3c = find_ga3c()
-    return ["straight", "mpc", "predictive", "oracle", *([ga3c] if ga3c else []), *shipped_policies()]
+    return ["straight", "mpc", "predictive", *([ga3c] if ga3c else []), *shipped_policies()]
 
 
 def default_pedestrians() -> list[str]:
@@ -64,8 +65,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "or the time limit. Writes OUT/matrix.json, .md and a heat-map .png; rerunning resumes.",
     )
     p.add_argument("--robots", default=None,
-                   help="comma-separated robot policy specs (default: straight, mpc, predictive, oracle, GA3C-CADRL if "
-                   "found, shipped policies)")
+                   help="comma-separated robot policy specs (default: straight, mpc, predictive, GA3C-CADRL if found, "
+                   "shipped policies; 'oracle' only with scripted pedestrian columns)")
     p.add_argument("--pedestrians", default=None,
                    help="comma-separated pedestrian controllers (default: static, linear, circle, random_walk, "
                    "social_force, GA3C-CADRL if found, mix)")

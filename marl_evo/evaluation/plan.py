@@ -114,7 +114,20 @@ def check_points(points: Sequence[EvalPoint]) -> dict[str, RobotPolicy]:
                 continue
             policy = load(spec, p.config)  # raises ValueError naming the spec
             loaded.setdefault(spec, policy)
+        _check_oracle(p.robot, p.pedestrians)
     return loaded
+
+
+def _check_oracle(robot: str, pedestrians: str | None) -> None:
+    """The oracle drives the walkers' known future: pedestrians that may react to the robot have none."""
+    from marl_evo.policies.registry import ORACLE, split_navigator
+    from marl_evo.world.scenario import SCRIPTED_WALKERS
+
+    if split_navigator(robot)[1] == ORACLE and pedestrians is not None and pedestrians not in SCRIPTED_WALKERS:
+        raise ValueError(
+            f"robot {robot!r} knows the pedestrians' future, which pedestrians driven by {pedestrians!r} do not "
+            f"have (they may react to the robot): give the oracle scripted walkers {sorted(SCRIPTED_WALKERS)} "
+            "or the config's mix")
 
 
 # ------------------------------------------------------------------------------------------ chunks

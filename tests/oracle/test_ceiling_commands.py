@@ -92,3 +92,11 @@ def test_evaluate_set_argument_errors(capsys):
     assert main(["evaluate", "--policy", "straight", "--set", "nocolon"]) == 2
     err = capsys.readouterr().err
     assert "no set 'nope'" in err and "expected STUDY_TOML:NAME" in err
+
+
+def test_the_oracle_among_reacting_pedestrians_is_refused_before_any_episode(capsys):
+    assert main(["evaluate", "--policy", "oracle", "--pedestrian-policy", "social_force", "--episodes", "2"]) == 2
+    assert main(["matrix", "--robots", "wp+oracle", "--pedestrians", "static,social_force", "--episodes", "2",
+                 "--out", "unused-matrix-dir"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("'social_force'" in line and "future" in line for line in err)
