@@ -95,7 +95,11 @@ class PerfScoreConfig:
     obstacles is negative; ``-(1 - exp(c_d - pedestrian_distance))`` while the clearance to the
     nearest pedestrian c_d is at most ``pedestrian_distance``. Two separate shaping terms are for
     training from scratch (0 = PerfScore only): ``progress_weight`` times the metres gained towards the
-    goal, and ``-collision_penalty`` on every step the agent overlaps another agent (c_d < 0).
+    goal, ``-collision_penalty`` on every step the agent overlaps another agent (c_d < 0), and
+    ``-collision_event_penalty`` once per collision event (the step an agent enters a wall contact or an
+    overlap). With ``end_on_collision`` an agent's first event ends its episode, so the event penalty is
+    a terminal collision penalty: what a collision costs at test time, where an episode with one is a
+    failure, whatever happens after it.
     """
 
     goal: float = 1.0
@@ -103,6 +107,7 @@ class PerfScoreConfig:
     pedestrian_distance: float = 0.3
     progress_weight: float = 0.0
     collision_penalty: float = 0.0
+    collision_event_penalty: float = 0.0
 
     _BOUNDS = {
         "goal": _Bound(0.0, 100.0),
@@ -110,12 +115,16 @@ class PerfScoreConfig:
         "pedestrian_distance": _Bound(0.0, 10.0),
         "progress_weight": _Bound(0.0, 100.0),
         "collision_penalty": _Bound(0.0, 100.0),
+        "collision_event_penalty": _Bound(0.0, 100.0),
     }
 
     def __post_init__(self) -> None:
         for f in fields(self):
             object.__setattr__(self, f.name, _check_number("reward", f.name, getattr(self, f.name), self._BOUNDS[f.name]))
 
+
+LATER_FIELDS: tuple[tuple[str, str], ...] = (("reward", "collision_event_penalty"),)
+"""(table, field) of the fields `EnvConfig.to_dict` leaves out at their default ("" = top level)."""
 
 _ENV_BOUNDS: dict[str, _Bound] = {
     "room_number": _Bound(0, 16, integer=True),
@@ -275,7 +284,15 @@ class EnvConfig:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The config as plain data. Fields added after results were first stored (`LATER_FIELDS`) are
+        left out while they hold their default, so every stored config, cache key and run folder of
+        earlier versions still matches."""
+        data = dataclasses.asdict(self)
+        for table, name in LATER_FIELDS:
+            sub = data[table] if table else data
+            if sub[name] == getattr(type(getattr(self, table)) if table else type(self), name):
+                del sub[name]
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:

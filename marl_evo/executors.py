@@ -167,7 +167,7 @@ def run_chunks(
         results.update({k: v for k, v in saved.items() if k in tasks})
     pending = [k for k in keys if k not in results]
     weight = {k: weights[k] if weights is not None else 1 for k in keys}
-    bar = _progress_bar(progress, sum(weight.values()), sum(weight[k] for k in results), desc, unit)
+    bar = progress_bar(progress, sum(weight.values()), sum(weight[k] for k in results), desc, unit)
 
     def finish(key: str, result: Any) -> None:
         if key in results:  # never count a chunk twice
@@ -332,7 +332,8 @@ class _NoBar:
         pass
 
 
-def _progress_bar(show: bool, total: float, initial: float, desc: str, unit: str):
+def progress_bar(show: bool, total: float, initial: float, desc: str, unit: str):
+    """A tqdm bar (``update(n)``, ``close()``), or one that shows nothing when ``show`` is false."""
     if not show:
         return _NoBar()
     from tqdm import tqdm

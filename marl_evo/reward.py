@@ -7,7 +7,9 @@ With c_s the clearance to static obstacles and c_d the clearance to the nearest 
   wall, so touching it is the paper's g_min < 0);
 * ``pedestrian``: -(1 - exp(c_d - pedestrian_distance)) while c_d <= pedestrian_distance;
 * ``progress`` (training shaping, not part of PerfScore): progress_weight x metres gained towards the goal;
-* ``collision`` (training shaping, not part of PerfScore): -collision_penalty while c_d < 0 (overlap).
+* ``collision`` (training shaping, not part of PerfScore): -collision_penalty while c_d < 0 (overlap),
+  and -collision_event_penalty on the step of each collision event (entering a wall contact or an
+  overlap: with ``end_on_collision``, the step the episode ends).
 
 The per-step PerfScore is goal + wall + pedestrian; the episode PerfScore is its sum.
 """
@@ -68,18 +70,26 @@ def perfscore_step(
     pedestrian_distance: np.ndarray | float | None = None,
     progress_weight: np.ndarray | float | None = None,
     collision_penalty: np.ndarray | float | None = None,
+    collision_event: np.ndarray | None = None,
+    collision_event_penalty: np.ndarray | float | None = None,
 ) -> StepScore:
-    """The terms for one step. Parameters come from ``config`` or, per environment, from arrays."""
+    """The terms for one step. Parameters come from ``config`` or, per environment, from arrays.
+    ``collision_event`` marks the agents whose collision event (entering a wall contact or an overlap)
+    happened on this step (None: none did)."""
     config = config or _DEFAULT
     goal = config.goal if goal is None else goal
     wall_penalty = config.wall_penalty if wall_penalty is None else wall_penalty
     distance = config.pedestrian_distance if pedestrian_distance is None else pedestrian_distance
     weight = config.progress_weight if progress_weight is None else progress_weight
     penalty = config.collision_penalty if collision_penalty is None else collision_penalty
+    event_penalty = config.collision_event_penalty if collision_event_penalty is None else collision_event_penalty
+    collision = np.where(np.asarray(dynamic_clearance) < 0, -np.asarray(penalty, dtype=np.float64), 0.0)
+    if collision_event is not None:
+        collision = collision - np.where(collision_event, np.asarray(event_penalty, dtype=np.float64), 0.0)
     return StepScore(
         goal=np.where(reached, goal, 0.0),
         wall=np.where(wall_contact, -np.asarray(wall_penalty, dtype=np.float64), 0.0),
         pedestrian=pedestrian_term(dynamic_clearance, distance),
         progress=np.asarray(weight, dtype=np.float64) * progress,
-        collision=np.where(np.asarray(dynamic_clearance) < 0, -np.asarray(penalty, dtype=np.float64), 0.0),
+        collision=collision,
     )

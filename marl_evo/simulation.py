@@ -132,6 +132,7 @@ class CrowdSimulation:
             "pedestrian_distance": np.array([x.reward.pedestrian_distance for x in c])[:, None],
             "progress_weight": np.array([x.reward.progress_weight for x in c])[:, None],
             "collision_penalty": np.array([x.reward.collision_penalty for x in c])[:, None],
+            "collision_event_penalty": np.array([x.reward.collision_event_penalty for x in c])[:, None],
         }
 
     def _controller(self, name: str) -> Controller:
@@ -247,6 +248,9 @@ class CrowdSimulation:
         progress = np.where(goal_agent, self.prev_goal_distance - goal_distance, 0.0)
         self.prev_goal_distance = goal_distance
         dynamic = s.pair_clearance.min(axis=2)
+        overlap = dynamic < 0
+        wall_event = s.wall_contact & ~self.in_wall_contact & active
+        ped_event = overlap & ~self.in_overlap & active
         score = perfscore_step(
             reached & ~self.reached_ever,
             s.wall_contact & active,
@@ -257,11 +261,10 @@ class CrowdSimulation:
             pedestrian_distance=self._reward["pedestrian_distance"],
             progress_weight=self._reward["progress_weight"],
             collision_penalty=self._reward["collision_penalty"],
+            collision_event=wall_event | ped_event,
+            collision_event_penalty=self._reward["collision_event_penalty"],
         )
         self.reached_ever |= reached
-        overlap = dynamic < 0
-        wall_event = s.wall_contact & ~self.in_wall_contact & active
-        ped_event = overlap & ~self.in_overlap & active
         self.in_wall_contact = s.wall_contact.copy()
         self.in_overlap = overlap
         collided = (s.wall_contact | overlap) & self._end_on_collision[:, None]

@@ -73,3 +73,13 @@ def test_collision_shaping_only_while_overlapping(cd, expected):
     assert s.collision[0] == expected
     assert s.reward[0] == pytest.approx(s.perfscore[0] + expected)  # shaping, not part of PerfScore
     assert score(cd=cd).collision[0] == 0.0  # off by default
+
+
+def test_collision_event_penalty_once_per_event():
+    cfg = PerfScoreConfig(collision_event_penalty=3.0)
+    s = perfscore_step(np.array([False, False]), np.array([True, True]), np.array([1.0, 1.0]), np.zeros(2), cfg,
+                       collision_event=np.array([True, False]))
+    assert s.collision.tolist() == [-3.0, 0.0]  # only the agent whose event is on this step
+    assert s.perfscore.tolist() == [-0.25, -0.25]  # shaping, not part of PerfScore
+    assert score(wall=True, config=cfg).collision[0] == 0.0  # no event given: no penalty
+    assert "collision_event_penalty" not in __import__("marl_evo.config", fromlist=["EnvConfig"]).EnvConfig().to_dict()["reward"]

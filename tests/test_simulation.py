@@ -136,3 +136,34 @@ def test_initial_heading_goal_points_goal_seekers_at_their_goals():
     random.reset([0, 1, 2, 3])
     gap = random.state.goal[:, 0] - random.state.pos[:, 0]
     assert not np.allclose(random.state.heading[:, 0], np.arctan2(gap[:, 1], gap[:, 0]))
+
+
+@pytest.mark.parametrize("end", [True, False])
+def test_collision_event_penalty_is_paid_once_per_event(end):
+    """Over many seeds of a straight-driving robot in crowded rooms: the event penalty is charged exactly
+    on the steps with a wall or pedestrian event, and with end_on_collision the first one ends the episode."""
+    from marl_evo.config import PerfScoreConfig
+
+    base = EnvConfig(room_number=2, pedestrian_number=8, lidar_beams=8, time_limit=20.0, end_on_collision=end)
+    plain = CrowdSimulation(base, 6, robot_controller="straight")
+    priced = CrowdSimulation(base.replace(reward=PerfScoreConfig(collision_event_penalty=4.0)), 6,
+                             robot_controller="straight")
+    events_seen = 0
+    for seed0 in range(0, 24, 6):
+        seeds = list(range(seed0, seed0 + 6))
+        plain.reset(seeds)
+        priced.reset(seeds)
+        alive = np.ones(6, bool)
+        for _ in range(100):
+            a, b = plain.step(), priced.step()
+            event = (b.wall_collision | b.pedestrian_collision)[:, 0]
+            diff = b.score.collision[:, 0] - a.score.collision[:, 0]
+            np.testing.assert_array_equal(diff, np.where(event & alive, -4.0, 0.0))
+            np.testing.assert_array_equal(a.terminated, b.terminated)
+            if end:
+                assert (b.terminated[event & alive, 0]).all()
+            events_seen += int((event & alive).sum())
+            alive &= ~b.done[:, 0]
+            if not alive.any():
+                break
+    assert events_seen > 0

@@ -11,7 +11,7 @@ from marl_evo.threads import limit_threads
 
 def cmd_ceiling(args: argparse.Namespace) -> int:
     from marl_evo.config import EnvConfig
-    from marl_evo.executors import _progress_bar
+    from marl_evo.executors import progress_bar
     from marl_evo.oracle.ceiling import summarize_ceilings
     from marl_evo.oracle.store import kept_ceilings
 
@@ -25,7 +25,7 @@ def cmd_ceiling(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed, args.seed + args.episodes))
     t0 = time.perf_counter()
     runs = []
-    bar = _progress_bar(not args.no_progress, len(configs) * len(seeds), 0, "ceiling", "episode")
+    bar = progress_bar(not args.no_progress, len(configs) * len(seeds), 0, "ceiling", "episode")
     try:
         for path, config in zip(files, configs):
             ceilings = kept_ceilings(config, seeds, map_pool=args.map_pool, maps=args.maps,

@@ -56,6 +56,8 @@ TOP_LEVEL = {
     "actor": "a table: class_name and its arguments",
     "critic": "a table: class_name and its arguments",
     "evaluation": "a table: episodes, seed, num_envs, map_pool, pedestrian_policy",
+    "teacher": "a table: imitation before PPO (policy, bc_steps, dagger_rounds, dagger_steps, beta, epochs, "
+               "batch_size, learning_rate, std; marl_evo.training.imitation)",
 }
 RUNNER_KEYS = {
     "num_steps_per_env": 24,
@@ -238,6 +240,13 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         out[name] = _resolve_class_table(source, name, table, _MODEL_FIXED)
     if "distribution_cfg" not in out["actor"]:
         _fail(source, "[actor] needs a distribution_cfg table (PPO samples actions from it)")
+
+    if "teacher" in data:  # only when given: configs without it resolve (and resume) as before
+        from marl_evo.training.imitation import resolve_teacher
+
+        if out["actions"] != "continuous" or out["learn_pedestrians"]:
+            _fail(source, "[teacher] needs actions = 'continuous' and learn_pedestrians = false")
+        out["teacher"] = resolve_teacher(source, data["teacher"])
 
     evaluation = dict(data.get("evaluation", {}))
     _check_keys(source, "evaluation", evaluation, EVALUATION_KEYS)

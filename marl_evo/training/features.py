@@ -60,10 +60,23 @@ class FeatureCache:
         return cls(env, featurizers) if featurizers else env
 
     def _with_features(self, obs: TensorDict) -> TensorDict:
+        """``obs`` with every featurizer's features. Keys of the same feature signature whose groups hold
+        equal tensors (the actor's ``policy`` and the critic's ``critic`` are the same observation) share
+        one computation: the features are a pure function of the rows."""
         out = obs.copy()
+        done: list[tuple[str, list[torch.Tensor], torch.Tensor]] = []
         with torch.no_grad():
             for key, featurize in self.featurizers.items():
-                out[key] = featurize(obs)
+                signature = key.rsplit(":", 1)[-1]
+                sources = [obs[group] for group in key.split(":")[1].split("+")]
+                for other_signature, other_sources, value in done:
+                    if other_signature == signature and len(other_sources) == len(sources) and all(
+                            a is b or torch.equal(a, b) for a, b in zip(other_sources, sources)):
+                        out[key] = value
+                        break
+                else:
+                    out[key] = featurize(obs)
+                    done.append((signature, sources, out[key]))
         return out
 
     def get_observations(self) -> TensorDict:

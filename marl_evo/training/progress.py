@@ -1,6 +1,7 @@
 """The training progress line: one line per iteration on the terminal (bar, steps, rate, the episode
 means, time left), while rsl-rl's full iteration report goes to ``train.log``. With a curriculum the
-line also shows its scoring steps (counted in the run's step total, apart from training)."""
+line also shows its scoring steps (counted in the run's step total, apart from training), and with an
+imitation phase its steps too ("scoring + imitation")."""
 
 from __future__ import annotations
 
@@ -20,8 +21,10 @@ class Progress:
     """One line per iteration on the terminal; rsl-rl's full report goes to train.log."""
 
     def __init__(self, runner: Any, log_file: io.TextIOBase, stream: Any, total: int, quiet: bool,
-                 scoring: Callable[[], int] | None = None, budget: int | None = None) -> None:
+                 scoring: Callable[[], int] | None = None, budget: int | None = None,
+                 scoring_label: str = "scoring") -> None:
         self.runner, self.log_file, self.stream, self.total, self.quiet = runner, log_file, stream, total, quiet
+        self.scoring_label = scoring_label
         self.scoring, self.budget = scoring, budget
         self.t0 = time.perf_counter()
         self.first: int | None = None
@@ -65,7 +68,7 @@ class Progress:
             f"{fps:,.0f}/s",
         ]
         if self.scoring is not None:
-            parts[1] += f" + scoring {self.scoring():,}"
+            parts[1] += f" + {self.scoring_label} {self.scoring():,}"
         if self.budget is not None:
             parts[1] += f" of {self.budget:,}"
         if "Episode/success" in means:

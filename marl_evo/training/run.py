@@ -2,7 +2,8 @@
 rerunning it resumes from the newest checkpoint.
 
 A step budget (``total_steps``) ends the run after the first iteration at which the run's
-environment steps (training steps plus a curriculum's scoring steps) reach it, or at ``iterations``,
+environment steps (training steps plus a curriculum's scoring steps and the imitation phase's steps,
+`marl_evo.training.imitation`) reach it, or at ``iterations``,
 whichever comes first: so a curriculum that spends steps on scoring trains fewer PPO iterations than
 plain training with the same budget, and runs compared at equal steps used equal simulation.
 """
@@ -34,6 +35,7 @@ from marl_evo.training.config import (
 from marl_evo.training.curriculum import CurriculumTraining, training_steps
 from marl_evo.training.evaluation import final_evaluation
 from marl_evo.training.features import FeatureCache
+from marl_evo.training.imitation import imitation_steps, run_imitation
 from marl_evo.training.progress import Progress
 
 __all__ = ["build_env", "train"]
@@ -142,17 +144,23 @@ def train(
         if course is not None:
             runner.add_state("curriculum", course.curriculum)
         done = resume(runner, run_dir, stream)
+        imitated = imitation_steps(resolved)
+        if imitated and done == 0:  # before the first PPO iteration (a resumed phase goes on after its last round)
+            run_imitation(resolved, run_dir, runner.alg.actor, runner.policy, stream, quiet)
         if course is not None:
             course.start(runner, env, done)
             runner.iteration_callbacks.append(course.after_iteration)
-        scoring = (lambda: course.scoring_steps) if course is not None else None
+        scoring = None  # steps outside PPO's own: a curriculum's scoring episodes, the imitation phase's
+        if course is not None or imitated:
+            scoring = lambda: (course.scoring_steps if course is not None else 0) + imitated  # noqa: E731
         budget = resolved.get("total_steps")
         remaining = resolved["iterations"] - done
         if budget is not None and training_steps(resolved, done) + (scoring() if scoring else 0) >= budget:
             remaining = 0
         if remaining > 0:
+            label = "scoring + imitation" if imitated and course is not None else ("imitation" if imitated else "scoring")
             progress = Progress(runner, log_file, stream, resolved["iterations"], quiet, scoring=scoring,
-                                budget=budget)
+                                budget=budget, scoring_label=label)
             if budget is not None:
                 _stop_at_budget(runner, resolved, budget, scoring)
             if not quiet:

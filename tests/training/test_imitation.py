@@ -1,0 +1,91 @@
+"""Imitation before PPO: the [teacher] table, the action codec, a taught student, exact resume."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+import torch
+from training_helpers import actor_weights, same, tiny, write
+
+from marl_evo.policies import load
+from marl_evo.policies.registry import TorchPolicy
+from marl_evo.policies.rsl_models import decode_continuous
+from marl_evo.training import resolve_training_config, train
+from marl_evo.training.imitation import imitation_steps, normalised_actions
+
+TEACHER = {"policy": "straight", "bc_steps": 48, "dagger_rounds": 1, "dagger_steps": 16, "epochs": 30,
+           "batch_size": 16, "learning_rate": 3e-3}
+
+
+@pytest.mark.parametrize(
+    "change, pattern",
+    [
+        ({"teachr": 1}, r"unknown key\(s\) \['teachr'\]"),
+        ({"bc_steps": -1}, r"teacher.bc_steps = -1: expected an integer >= 0"),
+        ({"beta": 1.5}, r"teacher.beta = 1.5: expected a number in \[0, 1\]"),
+        ({"std": 0}, r"teacher.std = 0"),
+        ({"bc_steps": 0, "dagger_rounds": 0}, r"imitates nothing"),
+        ({"policy": "nope"}, r"teacher.policy: .*unknown policy spec 'nope'"),
+        ({"policy": "policies/ppo_open_arena.pt"}, r"acts from observations; a teacher must act from the world state"),
+    ],
+)
+def test_teacher_table_errors_name_the_field(change, pattern, tmp_path, monkeypatch):
+    monkeypatch.chdir(__import__("pathlib").Path(__file__).resolve().parents[2])
+    with pytest.raises(ValueError, match=pattern):
+        resolve_training_config(tiny(teacher={**TEACHER, **change}), tmp_path, "tiny.toml")
+    with pytest.raises(ValueError, match=r"\[teacher\] needs actions = 'continuous'"):
+        resolve_training_config(tiny(teacher=TEACHER, actions="discrete"), tmp_path, "tiny.toml")
+
+
+def test_normalised_actions_invert_the_decoder():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        v = rng.uniform(0.2, 2.0, 50)
+        turn = rng.uniform(0.1, 1.5, 50)
+        raw = rng.uniform(-1, 1, (50, 2))
+        back = normalised_actions(decode_continuous(raw, v, turn), "continuous", v, turn)
+        np.testing.assert_allclose(back, raw, atol=1e-12)
+    # out of range (faster than the top speed, a sharper turn) clips to the box
+    assert normalised_actions(np.array([[3.0, -9.0]]), "continuous", np.array([1.0]), np.array([1.0])).tolist() == [[1.0, -1.0]]
+
+
+def test_student_learns_the_teacher_and_the_run_resumes_exactly(tmp_path):
+    cfg = tiny(iterations=2, teacher=TEACHER)
+    config = write(tmp_path / "tiny.toml", cfg)
+    out = io.StringIO()
+    run = train(config, tmp_path / "a", stream=out, evaluate=False)
+    text = out.getvalue()
+    assert "imitation, behaviour cloning: teacher share 1.00" in text and "DAgger round 1: teacher share 0.50" in text
+    assert "imitation 64" in text  # the phase's steps count beside PPO's
+    log = [json.loads(line) for line in (run / "imitation" / "imitation.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in log] == [0, 1] and [r["samples"] for r in log] == [48, 64]
+    data = np.load(run / "imitation" / "round_0.npz")
+    labels = data["labels"]
+    # the student fits the teacher far better than the labels' own spread (its loss is the mean squared error)
+    assert log[-1]["loss"] < 0.25 * float(labels.var(axis=0).sum() + (labels.mean(axis=0) ** 2).sum())
+    assert imitation_steps(resolve_training_config(cfg, tmp_path)) == 64
+    student = load(str(run / "imitation" / "student.pt"))
+    assert isinstance(student, TorchPolicy)
+    # the std PPO starts from is the table's
+    std = torch.exp(torch.load(run / "imitation" / "student_1.pt", weights_only=True)["distribution.log_std_param"])
+    assert not torch.allclose(std, torch.full_like(std, 0.2))  # the saved round keeps what the fit left
+    first = torch.load(run / "model_0.pt", weights_only=True)["actor_state_dict"]
+    assert torch.allclose(torch.exp(first["distribution.log_std_param"]), torch.tensor(0.2), atol=0.05)
+
+    # stopped after the behaviour-cloning round: the same command goes on to the same weights
+    resumed = tmp_path / "b" / "tiny"
+    train(config, tmp_path / "b", quiet=True, evaluate=False)
+    for name in ("round_1.npz", "student_1.pt", "student.pt"):
+        (resumed / "imitation" / name).unlink()
+    for p in resumed.glob("model_*.pt"):
+        p.unlink()
+    out = io.StringIO()
+    train(config, tmp_path / "b", stream=out, evaluate=False)
+    assert "behaviour cloning" not in out.getvalue() and "DAgger round 1" in out.getvalue()
+    assert same(actor_weights(run), actor_weights(resumed))
+    a = torch.load(run / "imitation" / "student_1.pt", weights_only=True)
+    b = torch.load(resumed / "imitation" / "student_1.pt", weights_only=True)
+    assert same(a, b)
