@@ -19,17 +19,20 @@ def test_simulation_rows():
 def test_learning_rows_put_the_environment_beside_the_learner():
     rows = {name: (value, unit) for name, value, unit in learning.rows(quick=True)}
     # (an environment-side row is inf when a noisy timing puts the learner above end to end)
-    assert len(rows) == 8 and all(value > 0 for value, _ in rows.values())
-    assert sum(unit == "samples/s" for _, unit in rows.values()) == 7
+    assert len(rows) == 12 and all(value > 0 for value, _ in rows.values())
+    assert sum(unit == "samples/s" for _, unit in rows.values()) == 9
     assert any("prefetched in a worker" in n for n in rows) and any("learner alone" in n for n in rows)
     assert sum("environment side alone" in n for n in rows) == 2
     # the shipped model's learner with its fixed features cached and computed, and their ratio
     shipped = [n for n in rows if "shipped model (ppo_open_arena.toml)" in n]
     assert len(shipped) == 2 and any("cached per sample" in n for n in shipped)
     assert any("computed in every pass" in n for n in shipped)
-    (ratio_name,) = [n for n, (_, unit) in rows.items() if unit == "x"]
+    (ratio_name,) = [n for n, (_, unit) in rows.items() if unit == "x" and "cached" in n]
     cached, computed = (rows[n][0] for n in sorted(shipped))
     assert rows[ratio_name][0] == pytest.approx(cached / computed)
+    # the shipped model end to end over its learner alone, features once per observation and per group
+    ratios = [n for n, (_, unit) in rows.items() if unit == "x" and "end to end / learner alone" in n]
+    assert len(ratios) == 2 and any("(before)" in n for n in ratios)
 
 
 def test_feature_cache_rows_need_a_model_with_features(tmp_path):

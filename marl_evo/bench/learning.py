@@ -258,6 +258,47 @@ def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONF
     ]
 
 
+def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG) -> list[Row]:
+    """The shipped model's training end to end (collection + update, as ``marl-evo train`` runs it) over
+    its learner alone, with the fixed features computed once per observation (the actor's ``policy`` and
+    the critic's ``critic`` groups are the same observation) and once per group (the earlier way); the
+    two alternate in one run."""
+    from marl_evo.training import load_training_config, runner_class, train_cfg
+    from marl_evo.training.features import FeatureCache
+    from marl_evo.training.run import build_env
+
+    num_envs, steps = (16, 16) if quick else (64, 32)
+    iterations = 1 if quick else 3
+    resolved = load_training_config(config)
+    resolved.update(num_envs=num_envs, map_pool=8, prefetch=True)
+    resolved["runner"] = {**resolved["runner"], "num_steps_per_env": steps, "save_interval": 100000}
+    runners = {}
+    for share in (True, False):
+        torch.manual_seed(0)
+        env = build_env(resolved)
+        with contextlib.redirect_stdout(io.StringIO()):
+            runners[share] = runner_class()(FeatureCache.wrap(env, resolved, share=share), train_cfg(resolved),
+                                            log_dir=None, device="cpu")
+    batch = num_envs * steps
+    e2e: dict[bool, list[float]] = {True: [], False: []}
+    learner: dict[bool, list[float]] = {True: [], False: []}
+    try:
+        for _ in range(2 if quick else 3):  # alternating: both see the same machine load
+            for share, runner in runners.items():
+                e2e[share].append(_time_learn(runner, iterations) / (iterations * batch))
+                learner[share].append(_time_update(runner, 1 if quick else 3) / batch)
+    finally:
+        for runner in runners.values():
+            runner.env.close()
+    out: list[Row] = []
+    for share in (True, False):
+        how = "features once per observation" if share else "features once per group (before)"
+        rate, alone = 1 / min(e2e[share]), 1 / min(learner[share])
+        out.append((f"PPO end to end, shipped model, {num_envs} envs x {steps} steps, {how}", rate, "samples/s"))
+        out.append((f"shipped model: end to end / learner alone, {how}", rate / alone, "x"))
+    return out
+
+
 def rows(quick: bool = False) -> list[Row]:
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 2 if quick else 5
@@ -284,6 +325,7 @@ def rows(quick: bool = False) -> list[Row]:
         out.append((f"environment side alone (end to end minus learner), scenarios {label}",
                     1 / env_cost if env_cost > 0 else float("inf"), "samples/s"))
     out.extend(feature_cache_rows(quick))
+    out.extend(end_to_end_rows(quick))
     if not quick:  # each curriculum's first update scores configs: tens of seconds, not a quick figure
         out.extend(curriculum_rows())
     return out

@@ -49,15 +49,17 @@ class FeatureCache:
     Everything else (attributes, ``get_state``/``set_state``, writes such as rsl-rl's
     ``episode_length_buf``) goes to the wrapped environment."""
 
-    def __init__(self, env: Any, featurizers: Mapping[str, Callable[[TensorDict], torch.Tensor]]) -> None:
+    def __init__(self, env: Any, featurizers: Mapping[str, Callable[[TensorDict], torch.Tensor]], *,
+                 share: bool = True) -> None:
         object.__setattr__(self, "env", env)
         object.__setattr__(self, "featurizers", dict(featurizers))
+        object.__setattr__(self, "share", bool(share))  # False: once per key (the bench's "before")
 
     @classmethod
-    def wrap(cls, env: Any, config: Mapping[str, Any]) -> Any:
+    def wrap(cls, env: Any, config: Mapping[str, Any], *, share: bool = True) -> Any:
         """``env`` wrapped for the config's models, or ``env`` itself when no model declares features."""
         featurizers = feature_models(config, env.get_observations(), int(env.num_actions))
-        return cls(env, featurizers) if featurizers else env
+        return cls(env, featurizers, share=share) if featurizers else env
 
     def _with_features(self, obs: TensorDict) -> TensorDict:
         """``obs`` with every featurizer's features. Keys of the same feature signature whose groups hold
@@ -69,7 +71,7 @@ class FeatureCache:
             for key, featurize in self.featurizers.items():
                 signature = key.rsplit(":", 1)[-1]
                 sources = [obs[group] for group in key.split(":")[1].split("+")]
-                for other_signature, other_sources, value in done:
+                for other_signature, other_sources, value in (done if self.share else []):
                     if other_signature == signature and len(other_sources) == len(sources) and all(
                             a is b or torch.equal(a, b) for a, b in zip(other_sources, sources)):
                         out[key] = value
