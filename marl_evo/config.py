@@ -122,6 +122,14 @@ class PerfScoreConfig:
         for f in fields(self):
             object.__setattr__(self, f.name, _check_number("reward", f.name, getattr(self, f.name), self._BOUNDS[f.name]))
 
+    def __repr__(self) -> str:
+        """The dataclass's repr without the fields added later while they hold their default
+        (`LATER_FIELDS`), so that fingerprints of stored results taken from reprs still match."""
+        later = {name for table, name in LATER_FIELDS if table == "reward"}
+        parts = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self)
+                 if not (f.name in later and getattr(self, f.name) == f.default)]
+        return f"{type(self).__name__}({', '.join(parts)})"
+
 
 LATER_FIELDS: tuple[tuple[str, str], ...] = (("reward", "collision_event_penalty"),)
 """(table, field) of the fields `EnvConfig.to_dict` leaves out at their default ("" = top level)."""

@@ -83,3 +83,14 @@ def test_collision_event_penalty_once_per_event():
     assert s.perfscore.tolist() == [-0.25, -0.25]  # shaping, not part of PerfScore
     assert score(wall=True, config=cfg).collision[0] == 0.0  # no event given: no penalty
     assert "collision_event_penalty" not in __import__("marl_evo.config", fromlist=["EnvConfig"]).EnvConfig().to_dict()["reward"]
+
+
+def test_a_later_field_at_its_default_leaves_reprs_and_dicts_as_before():
+    """Stored results are keyed by configs' reprs and dicts: a field added later changes neither at its default."""
+    from marl_evo.config import EnvConfig
+
+    assert repr(PerfScoreConfig()) == ("PerfScoreConfig(goal=1.0, wall_penalty=0.25, pedestrian_distance=0.3, "
+                                       "progress_weight=0.0, collision_penalty=0.0)")
+    assert "collision_event_penalty=2.0" in repr(PerfScoreConfig(collision_event_penalty=2.0))
+    assert "collision_event_penalty" not in repr(EnvConfig())
+    assert EnvConfig.from_dict(EnvConfig().to_dict()) == EnvConfig()
