@@ -11,7 +11,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     check_executor_arguments(args)
     train(args.config, args.out, iterations=args.iterations, quiet=args.quiet, evaluate=not args.no_eval,
-          curriculum=args.curriculum, executor=args.executor, workers=args.workers, address=args.address)
+          curriculum=args.curriculum, executor=args.executor, workers=args.workers, address=args.address,
+          threads=args.threads)
     return 0
 
 
@@ -39,6 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="scoring worker processes (local) or CPUs of a local Ray cluster (default: 0, in this "
                    "process)")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch and numba threads (default: the TOML's threads, 1 if it gives none); a resumed "
+                   "run may use another number")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_train)
     return p

@@ -290,10 +290,10 @@ def stored_form(config: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_differences(stored: Mapping[str, Any], resolved: Mapping[str, Any]) -> list[str]:
-    """Dotted keys whose values differ between two resolved configs, ``iterations`` and ``total_steps``
-    aside (a resumed run may go on to a new total)."""
-    a = _flat(_without(stored, "iterations", "total_steps"))
-    b = _flat(_without(resolved, "iterations", "total_steps"))
+    """Dotted keys whose values differ between two resolved configs, ``iterations``, ``total_steps`` and
+    ``threads`` aside (a resumed run may go on to a new total, on another number of threads)."""
+    a = _flat(_without(stored, "iterations", "total_steps", "threads"))
+    b = _flat(_without(resolved, "iterations", "total_steps", "threads"))
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 

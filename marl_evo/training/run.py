@@ -90,6 +90,7 @@ def train(
     workers: int = 0,
     address: str | None = None,
     cache_features: bool = True,
+    threads: int | None = None,
 ) -> Path:
     """Train (or resume) the run of ``config`` in ``out/NAME``; returns the run folder.
 
@@ -98,7 +99,8 @@ def train(
     ``curriculum`` (a curriculum TOML) overrides the config's ``curriculum``; ``executor``, ``workers``
     and ``address`` say where its scoring episodes run (`marl_evo.executors`; ``workers = 0``: in this
     process), with the same results everywhere. ``cache_features``: compute the model's fixed features
-    once per sample (`marl_evo.training.features`); the weights are the same either way.
+    once per sample (`marl_evo.training.features`); the weights are the same either way. ``threads``
+    overrides the config's torch and numba threads (not compared when a run resumes).
     """
     if isinstance(config, (str, Path)):
         name = name or Path(config).stem
@@ -109,6 +111,8 @@ def train(
         resolved = resolve_training_config(config)
     if iterations is not None:
         resolved["iterations"] = check_int("command line", "--iterations", iterations, 1)
+    if threads is not None:
+        resolved["threads"] = check_int("command line", "--threads", threads, 1)
     if curriculum is not None:
         resolved["curriculum"] = str(Path(curriculum).expanduser().resolve())
         check_curriculum("command line", "--curriculum", resolved)

@@ -132,3 +132,20 @@ def test_train_command(tmp_path, capsys):
     assert "it 1/1" in capsys.readouterr().out
     assert (tmp_path / "runs" / "tiny" / "policy.pt").exists()
     assert not (tmp_path / "runs" / "tiny" / "evaluation.json").exists()
+
+
+def test_train_command_takes_threads_and_a_resumed_run_may_change_them(tmp_path, capsys):
+    """`--threads N` as the README and the policies' comments show it; the stored config keeps the last."""
+    from marl_evo.config import load_toml
+
+    config = write(tmp_path / "tiny.toml", tiny(iterations=1))
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers(dest="command"))
+    for threads, iterations in (("1", "1"), ("2", "2")):
+        args = parser.parse_args(["train", "--config", str(config), "--out", str(tmp_path / "runs"), "--no-eval",
+                                  "--threads", threads, "--iterations", iterations])
+        assert args.func(args) == 0
+        assert load_toml(tmp_path / "runs" / "tiny" / "config.toml")["threads"] == int(threads)
+    assert "resuming at iteration 1" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="--threads = 0: expected an integer >= 1"):
+        train(config, tmp_path / "runs", threads=0, quiet=True)
