@@ -15,9 +15,10 @@ an upper bound on the collision-free success of every navigator on the same epis
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -133,15 +134,33 @@ def episode_ceilings(
 
 def scenario_ceilings(scenarios: Sequence[Scenario], *, resolution: float = DEFAULT_RESOLUTION,
                       refine: int = DEFAULT_REFINE, batch: int = 16) -> list[EpisodeCeiling]:
-    """The ceiling of episodes already drawn (e.g. a suite's, with the robot placed by the suite)."""
+    """The ceiling of episodes already drawn (e.g. a suite's, with the robot placed by the suite). Episodes
+    whose problems are identical (a static suite's runs of one cell: the same map, start, goal and no
+    walker) are solved once."""
     _check(resolution, refine)
     out: list[EpisodeCeiling] = []
+    solved: dict[str, EpisodeCeiling] = {}
     for i in range(0, len(scenarios), batch):
         chunk = list(scenarios[i : i + batch])
         for scenario, future in zip(chunk, record_futures(chunk)):
-            out.append(solve_problem(scenario_problem(scenario, future), scenario.seed, resolution=resolution,
-                                     refine=refine))
+            problem = scenario_problem(scenario, future)
+            key = problem_digest(problem)
+            if key not in solved:
+                solved[key] = solve_problem(problem, scenario.seed, resolution=resolution, refine=refine)
+            out.append(replace(solved[key], seed=scenario.seed))
     return out
+
+
+def problem_digest(problem: Problem) -> str:
+    """A hash of everything an episode's answer depends on (equal digests: the same answer)."""
+    h = hashlib.sha256()
+    for array in (problem.start, problem.goal, problem.walls, problem.future.positions, problem.future.radius):
+        a = np.ascontiguousarray(array, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(repr((problem.radius, problem.speed, problem.dt, problem.tolerance, problem.max_steps,
+                   problem.bounds)).encode())
+    return h.hexdigest()
 
 
 def _check(resolution: float, refine: int) -> None:

@@ -159,3 +159,23 @@ def test_the_certified_search_keeps_its_margins():
     gaps = np.hypot(*(bound.path[:, None] - fut.positions[: len(bound.path)]).transpose(2, 0, 1))
     assert np.all(gaps[1:] >= problem.radius + fut.radius + 1e-6)
     assert np.hypot(*(bound.path[-1] - problem.goal)) <= problem.tolerance
+
+
+def test_identical_episodes_are_solved_once_with_the_same_answer():
+    """A static cell's runs differ only by seed: one solve serves them all, each answer under its own seed,
+    and equal to solving each alone; episodes with walkers stay apart."""
+    from marl_evo.oracle.ceiling import problem_digest, scenario_ceilings, scenario_problem
+
+    still = EnvConfig(room_number=2, pedestrian_number=0, lidar_beams=8, time_limit=20.0)
+    scenario = build_scenario(still, 3, map_pool=1)
+    same = [scenario.__class__(**{**vars(scenario), "seed": s}) for s in (3, 4, 5)]
+    crowd = [build_scenario(still.replace(pedestrian_number=6), s, map_pool=1) for s in (3, 4)]
+    got = scenario_ceilings(same + crowd)
+    assert [c.seed for c in got] == [3, 4, 5, 3, 4]
+    alone = [solve_problem(scenario_problem(s, f), s.seed)
+             for s, f in zip(same + crowd, record_futures(same + crowd))]
+    assert [c.to_dict() for c in got] == [c.to_dict() for c in alone]
+    futures = record_futures(crowd)
+    digests = {problem_digest(scenario_problem(s, f))
+               for s, f in zip(crowd, futures)}
+    assert len(digests) == 2
