@@ -55,13 +55,20 @@ class Progress:
         done = it + 1 - self.first
         elapsed = time.perf_counter() - self.t0
         left = self.total - (it + 1)
-        eta = elapsed / max(done, 1) * left
         cfg = self.runner.cfg
-        steps = (it + 1) * cfg["num_steps_per_env"] * self.runner.env.num_envs
+        per_iteration = cfg["num_steps_per_env"] * self.runner.env.num_envs
+        steps = (it + 1) * per_iteration
+        if self.budget is not None:  # the budget ends the run first when it is the nearer end
+            other = self.scoring() if self.scoring is not None else 0
+            left = min(left, max(0, -(-(self.budget - steps - other) // per_iteration)))
+        eta = elapsed / max(done, 1) * left
         collect, learn = kwargs.get("collect_time", 0.0), kwargs.get("learn_time", 0.0)
         fps = cfg["num_steps_per_env"] * self.runner.env.num_envs / max(collect + learn, 1e-9)
         bar_len = 20
-        filled = int(bar_len * (it + 1) / self.total)
+        fraction = (it + 1) / self.total
+        if self.budget is not None:
+            fraction = max(fraction, (steps + (self.scoring() if self.scoring is not None else 0)) / self.budget)
+        filled = min(bar_len, int(bar_len * fraction))
         parts = [
             f"[{'#' * filled}{'.' * (bar_len - filled)}] it {it + 1}/{self.total}",
             f"steps {steps:,}",
@@ -76,5 +83,5 @@ class Progress:
             parts.append(f"collision {means['Episode/collision']:.2f}")
             parts.append(f"len {means['Episode/length']:.0f}")
             parts.append(f"perfscore {means['Episode/perfscore']:.2f}")
-        parts.append(f"eta {int(eta) // 60}:{int(eta) % 60:02d}")
+        parts.append(f"eta {int(eta) // 3600}:{int(eta) // 60 % 60:02d}:{int(eta) % 60:02d}")
         print("  ".join(parts), file=self.stream, flush=True)
