@@ -75,6 +75,15 @@ def test_student_learns_the_teacher_and_the_run_resumes_exactly(tmp_path):
     first = torch.load(run / "model_0.pt", weights_only=True)["actor_state_dict"]
     assert torch.allclose(torch.exp(first["distribution.log_std_param"]), torch.tensor(0.2), atol=0.05)
 
+    # the learning curves: PPO's iterations after the imitation's 64 steps, and the two rounds
+    from marl_evo.training.curves import plot_learning_curves, training_curves
+
+    curves = training_curves(run)
+    assert curves["steps"] == [64 + 16, 64 + 32] and [r["at"] for r in curves["imitation"]] == [48, 64]
+    png = plot_learning_curves(run, tmp_path / "curves.png",
+                               [{"steps": 64, "success": 0.5, "low": 0.2, "high": 0.8, "label": "student"}])
+    assert png.stat().st_size > 10_000
+
     # stopped after the behaviour-cloning round: the same command goes on to the same weights
     resumed = tmp_path / "b" / "tiny"
     train(config, tmp_path / "b", quiet=True, evaluate=False)
