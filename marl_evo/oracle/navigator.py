@@ -135,10 +135,10 @@ class OracleController(Controller):
 SPEEDS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 """Candidate speeds of the steering, as fractions of the top speed."""
 TURNS = np.linspace(-1.0, 1.0, 7)
+"""Candidate heading changes of the steering, as fractions of the turn limit."""
 LATE = 1000
 """Time to go added past the time limit: any arrival in time beats every late one, and among late ones
 the nearer (walls alone) is better."""
-"""Candidate heading changes of the steering, as fractions of the turn limit."""
 
 
 def space_time_field(problem: Any, resolution: float, margin: float, wall_margin: float,
