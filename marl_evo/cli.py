@@ -160,9 +160,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from marl_evo.commands.common import FILE_OUTPUTS, check_output_path
+
     try:
+        if getattr(args, "out", None) is not None:
+            check_output_path(args.command, "--out", args.out, "file" if args.command in FILE_OUTPUTS else "folder")
+        if getattr(args, "json", None):
+            check_output_path(args.command, "--json", args.json, "file")
         return args.func(args)
-    except ValueError as exc:  # bad input: a clear message, no traceback
+    except (ValueError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError) as exc:
+        # bad input, or an output path that cannot be written: a clear message, no traceback
         print(f"marl-evo {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

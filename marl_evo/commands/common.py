@@ -61,3 +61,27 @@ def shipped_policies(root: str | Path | None = None) -> list[str]:
         return []
     found = sorted({str(p.parent) for p in base.glob("*/policy.pt")} | {str(p) for p in base.glob("*.pt")})
     return found
+
+
+FILE_OUTPUTS = frozenset({"maps", "map", "render", "curriculum-plot"})
+"""Commands whose ``--out`` is a file to write; every other command's ``--out`` is a folder."""
+
+
+def check_output_path(command: str, option: str, value: str | None, kind: str) -> None:
+    """A ValueError naming ``option`` and the path unless ``value`` can be written as a ``kind`` ("folder"
+    or "file"): a folder that is an existing file, a file that is an existing folder, a path inside a
+    file, or one whose nearest existing folder is not writable. Checked before any work starts."""
+    if value is None:
+        return
+    path = Path(value).expanduser()
+    if kind == "folder" and path.exists() and not path.is_dir():
+        raise ValueError(f"{option} {value}: is an existing file; {command} writes a folder there (give a folder)")
+    if kind == "file" and path.is_dir():
+        raise ValueError(f"{option} {value}: is an existing folder; {command} writes a file there (give a file name)")
+    parent = path if (kind == "folder" and path.is_dir()) else path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option} {value}: {parent} is a file, so nothing can be written inside it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {value}: {parent} is not writable")

@@ -403,8 +403,9 @@ def read_policy_file(path: Path, spec: str) -> tuple[dict[str, Any], dict[str, A
     """(meta, actor state dict) from a policy file or a training checkpoint."""
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # corrupt, truncated, or not a torch file at all
-        raise ValueError(f"policy spec {spec!r}: {str(path)!r} is not a readable checkpoint: {exc}") from None
+    except Exception as exc:  # corrupt, truncated, not a torch file at all, or holding code objects
+        raise ValueError(f"policy spec {spec!r}: {str(path)!r} is not a marl-evo checkpoint (it cannot be read as "
+                         f"tensors and plain data: {_first_line(exc)}); it was not loaded") from None
     if not isinstance(data, dict):
         raise ValueError(f"policy spec {spec!r}: {str(path)!r} does not hold a marl-evo policy")
     meta = data.get("policy")
@@ -417,6 +418,16 @@ def read_policy_file(path: Path, spec: str) -> tuple[dict[str, Any], dict[str, A
             "description or actor weights); expected a policy.pt or model_*.pt written by `marl-evo train`"
         )
     return meta, state
+
+
+def _first_line(exc: Exception) -> str:
+    """The gist of a torch loading error: its last non-empty line, without torch's advice on
+    ``weights_only`` (loading an untrusted file with code is exactly what must not be done)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    gist = [line for line in lines if "weights_only" not in line and "file an issue" not in line
+            and "documentation of torch.load" not in line]
+    text = gist[-1] if gist else type(exc).__name__
+    return text.split(". ")[0].rstrip(".")[:200]
 
 
 def _load_torch(spec: str, path: Path) -> TorchPolicy:

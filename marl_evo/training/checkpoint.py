@@ -58,7 +58,8 @@ def read_checkpoint(path: str | Path, map_location: str | None = "cpu") -> dict[
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
-        reason = str(exc).strip().splitlines()[-1][:300]
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip() and "weights_only" not in line]
+        reason = (lines[-1] if lines else type(exc).__name__)[:300]
         raise CheckpointError(
             f"{path}: refused: it holds objects other than tensors and plain data, and building them could run "
             f"code; it is not loaded ({reason})"

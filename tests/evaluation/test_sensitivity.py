@@ -102,7 +102,7 @@ def test_bad_input_fails_before_any_work(tmp_path):
         run_sensitivity(str(tmp_path / "missing.pt"), ranges=tiny_ranges(), protocol=PROTOCOL, out_dir=tmp_path)
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="not a readable checkpoint"):
+    with pytest.raises(ValueError, match="not a marl-evo checkpoint"):
         run_sensitivity(str(corrupt), ranges=tiny_ranges(), protocol=PROTOCOL, out_dir=tmp_path)
     bad_tf = tmp_path / "net"
     (tmp_path / "net.index").write_bytes(b"garbage")

@@ -101,7 +101,7 @@ def test_corrupt_checkpoints(tmp_path):
         load(f"ga3c-cadrl:{prefix}")
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"garbage, not a torch file")
-    with pytest.raises(ValueError, match="garbage.pt.*not a readable checkpoint"):
+    with pytest.raises(ValueError, match="garbage.pt.*not a marl-evo checkpoint"):
         load(str(garbage))
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.zeros(3)}, other)
