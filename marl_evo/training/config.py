@@ -56,6 +56,8 @@ TOP_LEVEL = {
     "actor": "a table: class_name and its arguments",
     "critic": "a table: class_name and its arguments",
     "evaluation": "a table: episodes, seed, num_envs, map_pool, pedestrian_policy",
+    "init": "a policy file whose actor weights PPO starts from (e.g. another run's imitation/student.pt); the "
+            "environment steps it records count in this run's budget",
     "teacher": "a table: imitation before PPO (policy, bc_steps, dagger_rounds, dagger_steps, beta, epochs, "
                "batch_size, learning_rate, std; marl_evo.training.imitation)",
 }
@@ -247,6 +249,15 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         if out["actions"] != "continuous" or out["learn_pedestrians"]:
             _fail(source, "[teacher] needs actions = 'continuous' and learn_pedestrians = false")
         out["teacher"] = resolve_teacher(source, data["teacher"])
+
+    if "init" in data:
+        if "teacher" in data:
+            _fail(source, "init and [teacher] both set: PPO starts either from a policy file or from its own imitation")
+        if not isinstance(data["init"], str) or not data["init"]:
+            _fail(source, f"init = {data['init']!r}: expected the path of a policy file")
+        out["init"] = _path(base_dir, data["init"])
+        if not Path(out["init"]).is_file():
+            _fail(source, f"init = {data['init']!r}: no file at {out['init']}")
 
     evaluation = dict(data.get("evaluation", {}))
     _check_keys(source, "evaluation", evaluation, EVALUATION_KEYS)

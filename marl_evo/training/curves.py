@@ -26,11 +26,11 @@ def training_curves(run_dir: str | Path) -> dict[str, Any]:
 
     from marl_evo.config import load_toml
     from marl_evo.training.curriculum import training_steps
-    from marl_evo.training.imitation import DIR_NAME, LOG_NAME, imitation_steps
+    from marl_evo.training.imitation import DIR_NAME, LOG_NAME, start_steps
 
     run_dir = Path(run_dir)
     config = load_toml(run_dir / "config.toml")
-    offset = imitation_steps(config)
+    offset = start_steps(config)
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     events.Reload()
     out: dict[str, Any] = {"steps": [], "success": [], "collision": []}

@@ -320,7 +320,31 @@ def run_imitation(config: Mapping[str, Any], run_dir: Path, actor: Any, meta: Ma
                       f"{stats['success']:.3f}, collision {stats['collision']:.3f}, fit loss {loss:.4f}",
                       file=stream, flush=True)
     _set_std(actor, teacher_cfg["std"])
-    _save_atomic({"policy": {**dict(meta), "imitation_rounds": len(steps)}, "actor_state_dict": actor.state_dict()},
-                 folder / "student.pt")
+    _save_atomic({"policy": {**dict(meta), "imitation_rounds": len(steps), "environment_steps": imitation_steps(config)},
+                  "actor_state_dict": actor.state_dict()}, folder / "student.pt")
     return imitation_steps(config)
+
+
+def start_steps(config: Mapping[str, Any]) -> int:
+    """Environment steps that made the run's starting weights: its own imitation's, or those that the
+    policy file named by ``init`` records (``environment_steps``; 0 where it records none)."""
+    if config.get("init"):
+        from marl_evo.policies.registry import read_policy_file
+
+        meta, _ = read_policy_file(Path(config["init"]), str(config["init"]))
+        return int(meta.get("environment_steps", 0))
+    return imitation_steps(config)
+
+
+def load_start(config: Mapping[str, Any], actor: Any) -> None:
+    """Load the actor weights of the policy file named by ``init`` into ``actor`` (a one-line error when
+    the file's model is not the config's)."""
+    from marl_evo.policies.registry import read_policy_file
+
+    meta, state = read_policy_file(Path(config["init"]), str(config["init"]))
+    try:
+        actor.load_state_dict(state)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
+        raise ValueError(f"init = {config['init']!r}: its actor does not fit this config's [actor] ({first})") from None
 

@@ -35,7 +35,7 @@ from marl_evo.training.config import (
 from marl_evo.training.curriculum import CurriculumTraining, training_steps
 from marl_evo.training.evaluation import final_evaluation
 from marl_evo.training.features import FeatureCache
-from marl_evo.training.imitation import imitation_steps, run_imitation
+from marl_evo.training.imitation import load_start, run_imitation, start_steps
 from marl_evo.training.progress import Progress
 
 __all__ = ["build_env", "train"]
@@ -148,8 +148,10 @@ def train(
         if course is not None:
             runner.add_state("curriculum", course.curriculum)
         done = resume(runner, run_dir, stream)
-        imitated = imitation_steps(resolved)
-        if imitated and done == 0:  # before the first PPO iteration (a resumed phase goes on after its last round)
+        imitated = start_steps(resolved)  # the steps that made the starting weights count in the budget
+        if done == 0 and resolved.get("init"):
+            load_start(resolved, runner.alg.actor)
+        elif done == 0 and resolved.get("teacher"):  # a resumed imitation goes on after its last round
             run_imitation(resolved, run_dir, runner.alg.actor, runner.policy, stream, quiet)
         if course is not None:
             course.start(runner, env, done)
@@ -162,7 +164,8 @@ def train(
         if budget is not None and training_steps(resolved, done) + (scoring() if scoring else 0) >= budget:
             remaining = 0
         if remaining > 0:
-            label = "scoring + imitation" if imitated and course is not None else ("imitation" if imitated else "scoring")
+            start = "start" if resolved.get("init") else "imitation"
+            label = f"scoring + {start}" if imitated and course is not None else (start if imitated else "scoring")
             progress = Progress(runner, log_file, stream, resolved["iterations"], quiet, scoring=scoring,
                                 budget=budget, scoring_label=label)
             if budget is not None:

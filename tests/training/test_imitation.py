@@ -14,7 +14,7 @@ from marl_evo.policies import load
 from marl_evo.policies.registry import TorchPolicy
 from marl_evo.policies.rsl_models import decode_continuous
 from marl_evo.training import resolve_training_config, train
-from marl_evo.training.imitation import imitation_steps, normalised_actions
+from marl_evo.training.imitation import imitation_steps, normalised_actions, start_steps
 
 TEACHER = {"policy": "straight", "bc_steps": 48, "dagger_rounds": 1, "dagger_steps": 16, "epochs": 30,
            "batch_size": 16, "learning_rate": 3e-3}
@@ -98,3 +98,31 @@ def test_student_learns_the_teacher_and_the_run_resumes_exactly(tmp_path):
     a = torch.load(run / "imitation" / "student_1.pt", weights_only=True)
     b = torch.load(resumed / "imitation" / "student_1.pt", weights_only=True)
     assert same(a, b)
+
+
+def test_init_starts_ppo_from_a_student_and_counts_its_steps(tmp_path):
+    taught = train(write(tmp_path / "tiny.toml", tiny(iterations=1, teacher=TEACHER)), tmp_path / "a", quiet=True,
+                   evaluate=False)
+    student = taught / "imitation" / "student.pt"
+    assert torch.load(student, weights_only=True)["policy"]["environment_steps"] == 64
+    cfg = tiny(iterations=3, total_steps=64 + 16, init=str(student))
+    assert start_steps(resolve_training_config(cfg, tmp_path)) == 64
+    out = io.StringIO()
+    run = train(write(tmp_path / "init.toml", cfg), tmp_path / "b", stream=out, evaluate=False)
+    assert "start 64" in out.getvalue()
+    # the budget holds the student's 64 steps: one PPO iteration of 16, not three
+    assert sorted(p.name for p in run.glob("model_*.pt")) == ["model_0.pt"]
+    # PPO started from the student's weights: one small update away from them, far from a fresh actor's
+    start = torch.load(student, weights_only=True)["actor_state_dict"]
+    after = actor_weights(run)
+    fresh = actor_weights(train(write(tmp_path / "fresh.toml", tiny(iterations=1)), tmp_path / "c", quiet=True,
+                                evaluate=False))
+    gap = lambda a, b: sum(float((a[k] - b[k]).abs().sum()) for k in a if "std" not in k)  # noqa: E731
+    assert gap(after, start) < 0.1 * gap(fresh, start)
+    with pytest.raises(ValueError, match=r"init and \[teacher\] both set"):
+        resolve_training_config(tiny(init=str(student), teacher=TEACHER), tmp_path)
+    with pytest.raises(ValueError, match=r"init = 'nope.pt': no file at"):
+        resolve_training_config(tiny(init="nope.pt"), tmp_path)
+    wider = tiny(iterations=1, init=str(student), actor={"hidden_dims": [32], "lidar_bins": 12})
+    with pytest.raises(ValueError, match=r"its actor does not fit this config's \[actor\]"):
+        train(write(tmp_path / "wider.toml", wider), tmp_path / "d", quiet=True, evaluate=False)
