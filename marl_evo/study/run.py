@@ -93,16 +93,20 @@ def _checkpoint_iterations(folder: Path) -> list[int]:
 
 
 def _scoring_steps(folder: Path, step: int) -> int:
-    """The curriculum's scoring steps up to training step ``step`` (its log's last record at or before)."""
+    """The curriculum's scoring steps up to training step ``step``: those of its log's last update made at
+    or before it. A record's ``step`` counts training *and* the scoring before that update (the record's
+    own ``scoring_steps`` include the update's), so its training step is ``step`` less the scoring steps
+    of the record before it."""
     from marl_evo.curriculum.log import LOG_NAME, read_log
 
     path = folder / LOG_NAME
     if not path.exists():
         return 0
-    best = 0
+    best = before = 0
     for record in read_log(path):
-        if int(record.get("step", 0)) <= step:
+        if int(record.get("step", 0)) - before <= step:
             best = int(record.get("scoring_steps", 0))
+        before = int(record.get("scoring_steps", 0))
     return best
 
 

@@ -183,3 +183,17 @@ def test_a_baseline_that_does_not_load_is_refused_before_training(tmp_path):
     with pytest.raises(ValueError, match=r"baselines: '../policies/no_such_policy.pt' does not load"):
         run_study(study, tmp_path / "out", workers=0, quiet=True)
     assert not (tmp_path / "out").exists()
+
+
+def test_scoring_steps_count_the_updates_made_at_or_before_a_training_step(tmp_path):
+    """A log record's step holds training plus the scoring before its update; the study's count of
+    scoring steps at a training step must include the update made at that step."""
+    import json as _json
+
+    from marl_evo.curriculum.log import LOG_NAME
+    from marl_evo.study.run import _scoring_steps
+
+    records = [{"step": 0, "scoring_steps": 500}, {"step": 2048 + 500, "scoring_steps": 900},
+               {"step": 4096 + 900, "scoring_steps": 1200}]
+    (tmp_path / LOG_NAME).write_text("".join(_json.dumps(r) + "\n" for r in records))
+    assert [_scoring_steps(tmp_path, s) for s in (0, 2047, 2048, 4096, 10_000)] == [500, 500, 900, 1200, 1200]
