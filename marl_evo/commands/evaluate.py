@@ -7,6 +7,7 @@ import json
 import time
 
 from marl_evo.commands.common import add_executor_arguments
+from marl_evo.plain_json import json_safe
 from marl_evo.threads import limit_threads
 
 
@@ -97,7 +98,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         report["set"] = args.set
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(_json_safe(report), fh, indent=1)
+            json.dump(json_safe(report), fh, indent=1)
     if args.markdown:
         with open(args.markdown, "w", encoding="utf-8") as fh:
             fh.write(_markdown(report, runs))
@@ -155,18 +156,6 @@ def _add_ceiling(run: dict, config, records, args: argparse.Namespace) -> None:
     run["_ceilings"] = ceilings
     for episode, c in zip(run["episodes"], ceilings):
         episode["solvable"] = c.solvable
-
-
-def _json_safe(x):
-    import math
-
-    if isinstance(x, float):
-        return None if math.isnan(x) else ("inf" if x == math.inf else x)
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    return x
 
 
 def _markdown(report: dict, runs: list[dict]) -> str:

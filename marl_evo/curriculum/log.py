@@ -13,23 +13,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+from marl_evo.plain_json import json_restore, json_safe
+
 __all__ = ["LOG_NAME", "CurriculumLog", "read_log"]
 
 LOG_NAME = "curriculum.jsonl"
-
-
-def _plain(x: Any) -> Any:
-    import numpy as np
-
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    return x
 
 
 class CurriculumLog:
@@ -41,10 +29,9 @@ class CurriculumLog:
     def append(self, record: dict[str, Any] | None) -> None:
         if record is None:
             return
-        from marl_evo.evaluation.sensitivity import _json_safe  # lazy: the evaluation package imports torch
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        line = json.dumps(_json_safe(_plain(record)), separators=(",", ":"), allow_nan=False)
+        line = json.dumps(json_safe(record), separators=(",", ":"), allow_nan=False)
         with self.path.open("a", encoding="utf-8") as fh:
             fh.write(line + "\n")
             fh.flush()
@@ -68,13 +55,11 @@ def read_log(path: str | Path) -> list[dict[str, Any]]:
         path = path / LOG_NAME
     if not path.is_file():
         raise ValueError(f"curriculum log not found: {path} (written by curriculum training)")
-    from marl_evo.evaluation.sensitivity import _json_restore
-
     out = []
     for line in path.read_text(encoding="utf-8").splitlines():
         if line.strip():
             try:
-                out.append(_json_restore(json.loads(line)))
+                out.append(json_restore(json.loads(line)))
             except json.JSONDecodeError:
                 continue  # a torn last line of a killed run
     return out

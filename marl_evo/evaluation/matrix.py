@@ -25,6 +25,7 @@ from marl_evo.config import EnvConfig, paper_ranges
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import summarize
+from marl_evo.plain_json import json_safe
 from marl_evo.policies.registry import spec_label
 
 __all__ = ["MIX", "MatrixResult", "label", "run_matrix", "write_report"]
@@ -63,10 +64,10 @@ class MatrixResult:
             "robots": list(self.robots),
             "pedestrians": list(self.pedestrians),
             "labels": {"robots": [label(r) for r in self.robots], "pedestrians": [label(p) for p in self.pedestrians]},
-            "config": _safe(dict(self.config)),
+            "config": json_safe(dict(self.config)),
             "protocol": self.protocol.to_dict(),
-            "cells": [[_safe(dict(c)) for c in row] for row in self.cells],
-            "ceilings": [None if c is None else _safe(dict(c)) for c in self.ceilings],
+            "cells": [[json_safe(dict(c)) for c in row] for row in self.cells],
+            "ceilings": [None if c is None else json_safe(dict(c)) for c in self.ceilings],
         }
 
     @classmethod
@@ -80,16 +81,6 @@ class MatrixResult:
             cells=tuple(tuple(dict(c) for c in row) for row in data["cells"]),
             ceilings=tuple(None if c is None else dict(c) for c in data.get("ceilings", ())),
         )
-
-
-def _safe(x: Any) -> Any:
-    if isinstance(x, float):
-        return "inf" if x == math.inf else None if math.isnan(x) else x
-    if isinstance(x, Mapping):
-        return {k: _safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_safe(v) for v in x]
-    return x
 
 
 def _column(spec: str) -> str | None:

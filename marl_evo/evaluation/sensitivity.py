@@ -36,6 +36,7 @@ from marl_evo.config import DESIGN_VARIABLES, EnvConfig, VariableRanges, paper_r
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import EpisodeRecord, mean_interval, wilson_interval
+from marl_evo.plain_json import json_restore, json_safe
 from marl_evo.policies.registry import spec_label
 
 __all__ = [
@@ -188,11 +189,11 @@ class SensitivityResult:
         out["moderate"] = dict(self.moderate)
         out["ranges"] = dict(self.ranges)
         out["ranking"] = [{"variable": n, "difference": d} for n, d in self.ranking]
-        return _json_safe(out)
+        return json_safe(out)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SensitivityResult:
-        d = _json_restore(dict(data))
+        d = json_restore(dict(data))
 
         def level(x: Mapping[str, Any]) -> LevelResult:
             return LevelResult(**x)
@@ -218,32 +219,6 @@ class SensitivityResult:
         return cls.from_dict(json.loads(text))
 
 
-_INF = "inf"
-
-
-def _json_safe(x: Any) -> Any:
-    """Infinite floats as the string "inf" (strict JSON has no infinity), NaN as None."""
-    if isinstance(x, float):
-        if math.isinf(x):
-            return _INF if x > 0 else "-inf"
-        return None if math.isnan(x) else x
-    if isinstance(x, Mapping):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    return x
-
-
-def _json_restore(x: Any) -> Any:
-    if x == _INF:
-        return math.inf
-    if x == "-inf":
-        return -math.inf
-    if isinstance(x, Mapping):
-        return {k: _json_restore(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_json_restore(v) for v in x]
-    return x
 
 
 # ----------------------------------------------------------------------------------------- the plan

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.evaluation.rollout import mean_interval
+from marl_evo.plain_json import json_safe
 from marl_evo.policies.registry import spec_label
 
 __all__ = ["METRICS", "build_report", "set_metrics", "to_markdown", "write_report"]
@@ -222,11 +223,10 @@ def plot_curves(data: Mapping[str, Any], path: str | Path) -> Path:
 
 def write_report(data: Mapping[str, Any], out: str | Path) -> dict[str, Path]:
     """``study.json``, ``curriculum.md`` and ``curves.png`` in ``out``."""
-    from marl_evo.evaluation.sensitivity import _json_safe
 
     out = Path(out)
     paths = {"json": out / "study.json", "markdown": out / "curriculum.md", "png": out / "curves.png"}
-    paths["json"].write_text(json.dumps(_json_safe(data), indent=1) + "\n")
+    paths["json"].write_text(json.dumps(json_safe(data), indent=1) + "\n")
     plot_curves(data, paths["png"])
     paths["markdown"].write_text(to_markdown(data, paths["png"].name))
     return paths

@@ -4,15 +4,13 @@
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from marl_evo.config import EnvConfig
+from marl_evo.plain_json import json_safe
 
 __all__ = ["final_evaluation"]
 
@@ -40,16 +38,10 @@ def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quie
     )
     report["wall_time_s"] = time.perf_counter() - t0
     report["run"] = str(run_dir)
-    (run_dir / "evaluation.json").write_text(json.dumps(report, indent=1, default=_json_default))
+    (run_dir / "evaluation.json").write_text(json.dumps(json_safe(report), indent=1))
     if not quiet:
         print(f"evaluation over seeds {ev['seed']}..{ev['seed'] + ev['episodes'] - 1} -> {run_dir / 'evaluation.json'}",
               file=stream, flush=True)
         print(format_summary(report["summary"]), file=stream, flush=True)
 
 
-def _json_default(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    if isinstance(x, (np.integer, np.floating, np.bool_)):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
