@@ -22,8 +22,10 @@ float, an index into `GA3C_ACTIONS`, speed scaled by the agent's preferred speed
 
 ``extras["time_outs"]`` marks truncations; ``extras["log"]`` holds, for the robot episodes that ended
 in that step, one value per episode (the logger averages them over an iteration): success (goal
-reached with no collision event), collision (any event), timeout, length [steps], PerfScore and its
-terms. Episode seeds come from one root ``seed`` (a numpy Generator drawing seeds >= 2**31, so that
+reached with no collision event), collision (any event), timeout, length [steps], the episode
+PerfScore (``Episode/perfscore``: the step PerfScores summed over the whole episode) with its terms, and
+the paper PerfScore (``Episode/paper_perfscore``: summed up to the robot's first collision, what the
+paper's protocol and the curricula read). Episode seeds come from one root ``seed`` (a numpy Generator drawing seeds >= 2**31, so that
 they never coincide with evaluation seeds 0, 1, ...), so a run is reproducible; `get_state` and
 `set_state` capture everything needed to continue a run exactly.
 
@@ -85,6 +87,7 @@ LOG_KEYS = (
     "Episode/timeout",
     "Episode/length",
     "Episode/perfscore",
+    "Episode/paper_perfscore",
     "Episode/term_goal",
     "Episode/term_wall",
     "Episode/term_pedestrian",
@@ -386,6 +389,7 @@ class CrowdVecEnv(VecEnv):
                 "Episode/timeout": result.truncated[ended, ROBOT],
                 "Episode/length": s.step_count[ended],
                 "Episode/perfscore": self._acc["goal"][ended] + self._acc["wall"][ended] + self._acc["pedestrian"][ended],
+                "Episode/paper_perfscore": sum(self._acc[name][ended] for name in FIRST_COLLISION_TERMS),
                 "Episode/term_goal": self._acc["goal"][ended],
                 "Episode/term_wall": self._acc["wall"][ended],
                 "Episode/term_pedestrian": self._acc["pedestrian"][ended],

@@ -97,7 +97,7 @@ def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
     gate = next((r["gate"] for r in reversed(records) if r.get("gate") is not None), None)
     if gate is not None:
         ax.axhline(gate, color="tab:red", lw=1.0, label=f"gate {gate:g}")
-    ax.set_title("training PerfScore (mean episode PerfScore)", fontsize=10)
+    ax.set_title("training episodes: paper PerfScore (summed to the first collision)", fontsize=10)
     ax.set_xlabel("environment steps")
     ax.legend(fontsize=7, loc="best")
 

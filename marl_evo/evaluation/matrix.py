@@ -194,7 +194,7 @@ def to_markdown(result: MatrixResult) -> str:
     block("Collisions per episode (walls + pedestrians)", mean("collisions_per_episode"))
     block("Pedestrian collisions per episode", mean("pedestrian_collisions_per_episode"))
     block("Wall collisions per episode", mean("wall_collisions_per_episode"))
-    block("PerfScore per episode", mean("perfscore"))
+    block("Episode PerfScore (sum of the step PerfScores over the episode)", mean("perfscore"))
     return "\n".join(lines)
 
 
@@ -210,7 +210,7 @@ def plot(result: MatrixResult, path: str | Path) -> Path:
     panels = [
         ("success rate", result.table("success", "rate"), "RdYlGn", "{:.0%}"),
         ("collisions / episode", result.table("collisions_per_episode", "mean"), "Reds", "{:.2f}"),
-        ("PerfScore / episode", result.table("perfscore", "mean"), "RdYlGn", "{:.2f}"),
+        ("episode PerfScore", result.table("perfscore", "mean"), "RdYlGn", "{:.2f}"),
     ]
     fig, axes = plt.subplots(3, 1, figsize=(2.5 + 1.0 * len(cols), 3 * (1.1 + 0.45 * len(rows))), squeeze=False)
     for ax, (title, data, cmap, fmt) in zip(axes[:, 0], panels):

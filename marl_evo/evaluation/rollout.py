@@ -418,7 +418,7 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  with walls / pedestrians:   {rate('any_wall_collision')} / {rate('any_pedestrian_collision')}",
             f"wall collisions / episode:    {mean('wall_collisions_per_episode')}",
             f"ped. collisions / episode:    {mean('pedestrian_collisions_per_episode')}",
-            f"PerfScore / episode:          {mean('perfscore')}",
+            f"episode PerfScore:            {mean('perfscore')}",
             f"  goal / wall / ped. terms:   {mean('goal_term')} / {mean('wall_term')} / {mean('pedestrian_term')}",
             f"time to goal [s]:             {optional('time_to_goal', 2)}",
             f"path length [m]:              {mean('path_length', 2)}",

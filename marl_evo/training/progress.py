@@ -82,6 +82,6 @@ class Progress:
             parts.append(f"success {means['Episode/success']:.2f}")
             parts.append(f"collision {means['Episode/collision']:.2f}")
             parts.append(f"len {means['Episode/length']:.0f}")
-            parts.append(f"perfscore {means['Episode/perfscore']:.2f}")
+            parts.append(f"episode PerfScore {means['Episode/perfscore']:.2f}")
         parts.append(f"eta {int(eta) // 3600}:{int(eta) // 60 % 60:02d}:{int(eta) % 60:02d}")
         print("  ".join(parts), file=self.stream, flush=True)
