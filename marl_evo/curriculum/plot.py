@@ -2,10 +2,15 @@
 
 1. each variable's level over training (0: its easiest step, 1: its hardest, in the order the
    curriculum walks; for a population or a buffer, the mean over its members);
-2. the training PerfScore (mean episode PerfScore between updates; for ECT also the gate window's
-   mean and lower bound) against the gate;
+2. the training episodes' paper PerfScore (summed to the first collision; the mean between updates;
+   for ECT also the gate window's mean and lower bound) against the gate (a mark at the edge when the
+   gate lies far outside the data);
 3. the population's spread per variable (interquartile band and median of the members' positions);
-4. the archive: every scored config's fitness against its hardness, coloured by environment step.
+4. the archive: every scored config's fitness against its hardness, coloured by environment step
+   (hardness: the ranking-weighted position of the most hurtful variables; fitness: learnability,
+   1 at the gate, times 1 + w x hardness; `marl_evo.curriculum.population`).
+
+Levels are drawn at their exact values: lines of variables at the same level nest, widest first.
 
 matplotlib is imported inside `plot_curriculum`, with the non-interactive Agg backend.
 """
@@ -48,6 +53,24 @@ def _targets(ax, records: list[dict[str, Any]], colours: dict[str, Any]) -> None
     ax.set_title("ECT target variable (ranking order, top first); | = an iteration done", fontsize=10)
 
 
+_LEVEL_WIDTHS = (7.0, 5.8, 4.6, 3.6, 2.7, 1.9, 1.2)
+"""Line widths of the seven variables' levels: a line at the same level as an earlier one shows inside it."""
+
+
+def _gate_line(ax: Any, gate: float) -> None:
+    """The gate as a red line where it lies within the data's range; beyond it, a mark at the panel's
+    edge with its value (a far gate would squash the data into a thin band)."""
+    lows, highs = ax.dataLim.y0, ax.dataLim.y1
+    if not (lows <= highs) or lows - 0.25 * (highs - lows + 1e-9) <= gate <= highs + 0.25 * (highs - lows + 1e-9):
+        ax.axhline(gate, color="tab:red", lw=1.0, label=f"gate {gate:g}")
+        return
+    above = gate > highs
+    ax.annotate(f"gate {gate:g} {'above' if above else 'below'} the panel", xy=(0.99, 0.98 if above else 0.02),
+                xycoords="axes fraction", ha="right", va="top" if above else "bottom", color="tab:red", fontsize=8,
+                arrowprops=None)
+    ax.plot([], [], color="tab:red", lw=1.0, label=f"gate {gate:g} (off the scale)")
+
+
 def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
     """Draw the four panels from ``log`` (a curriculum.jsonl or a run folder) into ``out`` (default:
     curriculum.png beside the log)."""
@@ -74,15 +97,16 @@ def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
         xs, ys = _series(records, lambda r, n=n: (r.get("levels") or {}).get(n))
         if xs:
             style = "steps-post" if name == "ect" else "default"
-            offset = 0.012 * (i - 3)  # variables raised together stay visible side by side
-            ax.plot(xs, [y + offset for y in ys], drawstyle=style, color=colours[n], label=n.replace("_", " "), lw=1.6)
+            # exact values (no offset): variables at the same level nest, the first drawn widest
+            ax.plot(xs, ys, drawstyle=style, color=colours[n], label=n.replace("_", " "),
+                    lw=_LEVEL_WIDTHS[i % len(_LEVEL_WIDTHS)], solid_capstyle="butt")
             drawn = True
     if drawn:
         ax.legend(fontsize=7, loc="best")
     else:
         ax.text(0.5, 0.5, "levels drawn afresh for every episode", ha="center", va="center", transform=ax.transAxes)
     ax.set_ylim(-0.05, 1.05)
-    ax.set_title("level of each variable (0 easiest, 1 hardest step)", fontsize=10)
+    ax.set_title("level of each variable (0 easiest, 1 hardest step; equal levels nest, widest first)", fontsize=10)
     ax.set_xlabel("environment steps")
 
     ax = axes[0, 1]
@@ -96,7 +120,7 @@ def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
         ax.plot(xs, ys, color="tab:blue", lw=0.8, ls="--", label="gate window: lower bound")
     gate = next((r["gate"] for r in reversed(records) if r.get("gate") is not None), None)
     if gate is not None:
-        ax.axhline(gate, color="tab:red", lw=1.0, label=f"gate {gate:g}")
+        _gate_line(ax, gate)
     ax.set_title("training episodes: paper PerfScore (summed to the first collision)", fontsize=10)
     ax.set_xlabel("environment steps")
     ax.legend(fontsize=7, loc="best")
@@ -127,11 +151,12 @@ def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
         sc = ax.scatter([e["hardness"] for e in scored], [e["fitness"] for e in scored],
                         c=[e.get("step", 0) for e in scored], cmap="viridis", s=10, alpha=0.7)
         fig.colorbar(sc, ax=ax, label="environment steps")
-        ax.set_xlabel("hardness (ranking-weighted position)")
-        ax.set_ylabel("fitness")
+        ax.set_xlabel("hardness: position of the most hurtful variables, weighted by their rank (0 easiest, 1 hardest)",
+                      fontsize=8)
+        ax.set_ylabel("fitness = learnability x (1 + w x hardness)", fontsize=8)
     else:
         ax.text(0.5, 0.5, "no configs scored", ha="center", va="center", transform=ax.transAxes)
-    ax.set_title(f"archive: {len(scored)} scored configs", fontsize=10)
+    ax.set_title(f"archive: {len(scored)} scored configs (learnability: 1 where the learner is at the gate)", fontsize=10)
 
     last = records[-1]
     fig.suptitle(f"curriculum '{name}': {len(records)} updates to step {last['step']:,}, "
