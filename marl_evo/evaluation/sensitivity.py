@@ -387,9 +387,13 @@ def to_markdown(result: SensitivityResult, paper: bool | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+LINE_MIN_R2 = 0.5
+"""A sweep's fitted line is drawn only where it explains at least this share of the variance."""
+
+
 def plot(result: SensitivityResult, path: str | Path) -> Path:
-    """One panel per variable (the sweep with 95% intervals and its fitted line, the equation in the
-    title) and a bar chart of the ranking."""
+    """One panel per variable (the sweep with 95% intervals and, where it is near linear, its fitted
+    line with the equation in the title) and a bar chart of the ranking with each difference's interval."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -400,32 +404,42 @@ def plot(result: SensitivityResult, path: str | Path) -> Path:
     cols = min(4, n)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 3.2 * rows), squeeze=False)
+    score_name = "paper PerfScore" if result.protocol.end_on_collision else "episode PerfScore"
     for ax, v in zip(axes.flat, variables):
         levels = list(v.sweep) or [v.easiest, v.hardest]
         x = fit_positions([lv.value for lv in levels])
         y = [lv.perfscore for lv in levels]
         err = [[lv.perfscore - lv.perfscore_low for lv in levels], [lv.perfscore_high - lv.perfscore for lv in levels]]
-        ax.errorbar(x, y, yerr=np.nan_to_num(np.array(err)), fmt="o", capsize=3, color="tab:blue")
+        ax.errorbar(x, y, yerr=np.nan_to_num(np.array(err)), fmt="o-", lw=0.6, capsize=3, color="tab:blue")
         title = v.name.replace("_", " ")
-        if v.fit is not None:
+        if v.fit is not None and v.fit.r2 >= LINE_MIN_R2:
             xs = np.linspace(min(x), max(x), 20)
             ax.plot(xs, v.fit.slope * xs + v.fit.intercept, "-", color="tab:red", lw=1.2)
             title += f"\ny = {v.fit.slope:.3f}x {'+' if v.fit.intercept >= 0 else '-'} {abs(v.fit.intercept):.3f}, R² = {v.fit.r2:.2f}"
+        elif v.fit is not None:  # a straight line through a non-monotone sweep would describe nothing
+            title += f"\nnot linear (R² = {v.fit.r2:.2f}): no line drawn"
         ax.set_title(title, fontsize=9)
         ax.set_xticks(x)
         ax.set_xticklabels([_value(lv.value) for lv in levels], fontsize=8)
-        ax.set_ylabel("PerfScore", fontsize=8)
+        ax.set_ylabel(score_name, fontsize=8)
         ax.grid(alpha=0.3)
     ax = axes.flat[len(variables)]
     names = [name for name, _ in result.ranking]
-    ax.barh(range(len(names))[::-1], [d for _, d in result.ranking], color="tab:orange")
-    ax.set_yticks(range(len(names))[::-1])
+    ranked = [result[nm] for nm in names]
+    rows_y = np.arange(len(names))[::-1]
+    diffs = np.array([v.difference for v in ranked])
+    spans = np.nan_to_num(np.array([[v.difference - v.difference_low for v in ranked],
+                                    [v.difference_high - v.difference for v in ranked]]))
+    ax.barh(rows_y, diffs, xerr=spans, capsize=3, color=["tab:orange" if v.difference_low > 0 or v.difference_high < 0
+                                                         else "tab:gray" for v in ranked])
+    ax.axvline(0.0, color="black", lw=0.6)
+    ax.set_yticks(rows_y)
     ax.set_yticklabels([nm.replace("_", " ") for nm in names], fontsize=8)
-    ax.set_title("|PerfScore(easiest) - PerfScore(hardest)|", fontsize=9)
+    ax.set_title("easiest - hardest [95%], ranked by size\n(grey: the interval holds 0)", fontsize=9)
     for extra in list(axes.flat)[n:]:
         extra.axis("off")
     p = result.protocol
-    fig.suptitle(f"PerfScore of {spec_label(result.policy, checkpoint=True)} per design variable (others moderate; {p.episodes} episodes "
+    fig.suptitle(f"{score_name} of {spec_label(result.policy, checkpoint=True)} per design variable (others moderate; {p.episodes} episodes "
                  f"on {p.maps} maps per point, 95% intervals)", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
