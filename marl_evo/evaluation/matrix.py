@@ -172,8 +172,11 @@ def to_markdown(result: MatrixResult) -> str:
     def rate(metric):
         return lambda c: f"{100 * c[metric]['rate']:.0f}% [{100 * c[metric]['low']:.0f}-{100 * c[metric]['high']:.0f}]"
 
-    def mean(metric, digits=2):
-        return lambda c: f"{c[metric]['mean']:.{digits}f} [{c[metric]['low']:.{digits}f}, {c[metric]['high']:.{digits}f}]"
+    def mean(metric, digits=2, floor=None):  # floor: a count's interval is cut at 0 (stored ones may reach below)
+        def text(c):
+            low = c[metric]["low"] if floor is None else max(floor, c[metric]["low"])
+            return f"{c[metric]['mean']:.{digits}f} [{low:.{digits}f}, {c[metric]['high']:.{digits}f}]"
+        return text
 
     block("Success (goal, no collision)", rate("success"))
     if result.ceilings:
@@ -191,9 +194,9 @@ def to_markdown(result: MatrixResult) -> str:
                 for r, c in zip(row, ceil)) + " |")
         lines.append("")
     block("Goal reached", rate("reached"))
-    block("Collisions per episode (walls + pedestrians)", mean("collisions_per_episode"))
-    block("Pedestrian collisions per episode", mean("pedestrian_collisions_per_episode"))
-    block("Wall collisions per episode", mean("wall_collisions_per_episode"))
+    block("Collisions per episode (walls + pedestrians)", mean("collisions_per_episode", floor=0.0))
+    block("Pedestrian collisions per episode", mean("pedestrian_collisions_per_episode", floor=0.0))
+    block("Wall collisions per episode", mean("wall_collisions_per_episode", floor=0.0))
     block("Episode PerfScore (sum of the step PerfScores over the episode)", mean("perfscore"))
     return "\n".join(lines)
 
@@ -208,26 +211,31 @@ def plot(result: MatrixResult, path: str | Path) -> Path:
     rows = [label(r) for r in result.robots]
     cols = [label(c) for c in result.pedestrians]
     panels = [
-        ("success rate", result.table("success", "rate"), "RdYlGn", "{:.0%}"),
+        ("collision-free success", result.table("success", "rate"), "RdYlGn", "{:.0%}"),
         ("collisions / episode", result.table("collisions_per_episode", "mean"), "Reds", "{:.2f}"),
         ("episode PerfScore", result.table("perfscore", "mean"), "RdYlGn", "{:.2f}"),
     ]
     fig, axes = plt.subplots(3, 1, figsize=(2.5 + 1.0 * len(cols), 3 * (1.1 + 0.45 * len(rows))), squeeze=False)
+    from matplotlib.ticker import PercentFormatter
+
     for ax, (title, data, cmap, fmt) in zip(axes[:, 0], panels):
-        im = ax.imshow(data, cmap=cmap, aspect="auto")
+        limits = {"collision-free success": (0.0, 1.0), "collisions / episode": (0.0, None)}.get(title, (None, None))
+        im = ax.imshow(data, cmap=cmap, aspect="auto", vmin=limits[0], vmax=limits[1])
         ax.set_xticks(range(len(cols)))
         ax.set_xticklabels(cols, rotation=30, ha="right", fontsize=8)
         ax.set_yticks(range(len(rows)))
         ax.set_yticklabels(rows, fontsize=8)
         ax.set_title(title, fontsize=9)
-        lo, hi = np.nanmin(data), np.nanmax(data)
+        lo, hi = im.norm.vmin, im.norm.vmax  # the colour scale's own limits
         for i in range(data.shape[0]):
             for j in range(data.shape[1]):
                 v = data[i, j]
                 shade = (v - lo) / (hi - lo) if hi > lo else 0.5
                 dark = shade > 0.75 if cmap == "Reds" else (shade < 0.2 or shade > 0.8)
                 ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize=7, color="white" if dark else "black")
-        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+        bar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+        if title == "collision-free success":  # the cells are in percent: so is the bar, over the whole 0-100%
+            bar.ax.yaxis.set_major_formatter(PercentFormatter(1.0))
     fig.suptitle("robot policy (rows) x pedestrian controller (columns)", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -325,13 +325,17 @@ def _rate(flags: Sequence[bool]) -> dict[str, float]:
     return {"rate": k / n if n else math.nan, "low": low, "high": high, "count": k}
 
 
-def _mean(values: Sequence[float]) -> dict[str, float]:
+def _mean(values: Sequence[float], floor: float | None = None) -> dict[str, float]:
+    """The mean with its t interval; ``floor``: the least value the mean can take (a count's 0), where
+    the interval is cut (a t interval of a skewed count can reach below it)."""
     m, low, high = mean_interval(values)
+    if floor is not None and low < floor:
+        low = floor
     return {"mean": m, "low": low, "high": high}
 
 
 def summarize(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
-    """Rates (Wilson 95%) and means (t 95%) over the episodes."""
+    """Rates (Wilson 95%) and means (t 95%; a count's interval cut at 0) over the episodes."""
     r = list(records)
     reached = [x for x in r if x.reached]
     return {
@@ -342,12 +346,12 @@ def summarize(records: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "any_collision": _rate([x.collisions > 0 for x in r]),
         "any_wall_collision": _rate([x.wall_collisions > 0 for x in r]),
         "any_pedestrian_collision": _rate([x.pedestrian_collisions > 0 for x in r]),
-        "wall_collisions_per_episode": _mean([x.wall_collisions for x in r]),
-        "pedestrian_collisions_per_episode": _mean([x.pedestrian_collisions for x in r]),
+        "wall_collisions_per_episode": _mean([x.wall_collisions for x in r], floor=0.0),
+        "pedestrian_collisions_per_episode": _mean([x.pedestrian_collisions for x in r], floor=0.0),
         "perfscore": _mean([x.perfscore for x in r]),
         "steps": _mean([x.steps for x in r]),
         "steps_to_goal": _mean([x.steps for x in reached]) if reached else None,
-        "collisions_per_episode": _mean([x.collisions for x in r]),
+        "collisions_per_episode": _mean([x.collisions for x in r], floor=0.0),
         "time_to_goal": _mean([x.time_to_goal for x in reached]) if reached else None,
         "path_length": _mean([x.path_length for x in r]),
         "goal_term": _mean([x.goal_term for x in r]),
