@@ -65,7 +65,8 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path, validation: Seque
                          title: str | None = None, smooth: int = 25) -> Path:
     """A PNG of the run's curves: training episodes' success and collision rates (a running mean over
     ``smooth`` iterations), the imitation rounds, and ``validation`` points (each ``{"steps", "success",
-    "low", "high", "label"}``, drawn with their 95% intervals)."""
+    "low", "high", "label"}``, drawn with their 95% intervals, and optionally ``"collision"``, the share
+    of episodes with a collision, and ``"ceiling"``, the share solvable)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,8 +94,16 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path, validation: Seque
         ax.errorbar([x], [y], yerr=[[y - float(point["low"])], [float(point["high"]) - y]], fmt="s",
                     color="black", capsize=3)
         ax.annotate(str(point.get("label", "")), (x, y), textcoords="offset points", xytext=(6, -10), fontsize=8)
+        if point.get("collision") is not None:
+            ax.plot([x], [float(point["collision"])], "s", color="tab:red", mfc="none")
+        if point.get("ceiling") is not None:
+            ax.plot([x], [float(point["ceiling"])], "_", color="tab:blue", ms=14, mew=2)
     if validation:
         ax.plot([], [], "s", color="black", label="validation: collision-free success [95% Wilson] (deterministic)")
+        if any(p.get("collision") is not None for p in validation):
+            ax.plot([], [], "s", color="tab:red", mfc="none", label="validation: episodes with any collision")
+        if any(p.get("ceiling") is not None for p in validation):
+            ax.plot([], [], "_", color="tab:blue", ms=14, mew=2, label="validation: solvable (the ceiling)")
     ax.set_xlabel("environment steps [millions] (imitation first, then PPO)")
     ax.set_ylabel("share of episodes")
     ax.set_ylim(0, 1)
