@@ -13,6 +13,9 @@ iterations so that several generations happen) trains into ``OUT/curriculum/`` w
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -110,7 +113,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
               f"of {course['population']['size']}, a generation every {course['population']['generation_every']} "
               f"iteration(s)) -> {out / 'curriculum'}/")
     if ga3c is None and not args.no_ga3c:
-        print("  (GA3C-CADRL checkpoint not found: pass --ga3c PREFIX, e.g. ../shared/ga3c_cadrl/network_01900000)")
+        print(f"  GA3C-CADRL checkpoint not found, ranking {main} instead: {GA3C_WHERE}")
+    resumed = (out / TIMES_NAME).is_file()  # a finished demo was here: its parts resume from what they kept
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    parts: dict[str, float] = {}
     t0 = time.perf_counter()
     sens = run_sensitivity(
         main, ranges=ranges,
@@ -119,6 +125,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         out_dir=out / "sensitivity", progress=not args.no_progress,
     )
     sens_paths = write_sensitivity(sens, out / "sensitivity")
+    parts["sensitivity"] = time.perf_counter() - t0
     matrix = run_matrix(
         robots, pedestrians, moderate,
         Protocol(episodes=size["matrix_episodes"], maps=size["matrix_episodes"], num_envs=64),
@@ -126,14 +133,23 @@ def cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     matrix_paths = write_matrix(matrix, out / "matrix")
+    parts["matrix"] = time.perf_counter() - t0 - parts["sensitivity"]
     print()
     print(to_markdown(sens).split("## Sweeps")[0].rstrip())
+    t1 = time.perf_counter()
     run_dir = _curriculum_run(args, out) if CURRICULUM_RUN.is_file() else None
+    parts["curriculum"] = time.perf_counter() - t1
     wall = time.perf_counter() - t0
+    times = _record_times(out, {"started": datetime.datetime.now().isoformat(timespec="seconds"),
+                                "run": "resumed" if resumed else "first", "wall_s": round(wall, 1),
+                                "parts_s": {k: round(v, 1) for k, v in parts.items()},
+                                "load_at_start": None if load is None else round(load, 2), "cpus": os.cpu_count(),
+                                "quick": bool(args.quick)})
     index = out / "README.md"
     index.write_text(
         "# marl-evo demo\n\n"
-        f"Ran in {wall:.0f} s. Sensitivity ranking of `{main}`: [sensitivity.md](sensitivity/sensitivity.md), "
+        + _times_table(times) + "\n"
+        f"Sensitivity ranking of `{main}`: [sensitivity.md](sensitivity/sensitivity.md), "
         "![sensitivity](sensitivity/sensitivity.png)\n\n"
         "Policy matrix: [matrix.md](matrix/matrix.md), ![matrix](matrix/matrix.png)\n"
         + ("\nPopulation curriculum, a short run: ![curriculum](curriculum/curriculum.png)\n" if run_dir else ""),
@@ -146,6 +162,34 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if run_dir is not None:
         print(f"  curriculum:  {run_dir / 'curriculum.png'}, {run_dir / 'curriculum.jsonl'}, policy {run_dir / 'policy.pt'}")
     return 0
+
+
+TIMES_NAME = "demo_times.jsonl"
+"""One line per finished demo in its output folder: when, first or resumed run, wall time per part, load."""
+GA3C_WHERE = ("get network_01900000.index and network_01900000.data-00000-of-00001 from mit-acl/gym-collision-avoidance "
+              "(gym_collision_avoidance/envs/policies/GA3C_CADRL/checkpoints/IROS18/) into ../shared/ga3c_cadrl/ or "
+              "$MARL_EVO_SHARED/ga3c_cadrl/, or pass --ga3c PREFIX")
+
+
+def _record_times(out: Path, record: dict[str, Any]) -> list[dict[str, Any]]:
+    """Append ``record`` to the output folder's demo_times.jsonl; every record so far."""
+    path = out / TIMES_NAME
+    with path.open("a", encoding="utf-8") as fh:
+        fh.write(json.dumps(record) + "\n")
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+def _times_table(times: list[dict[str, Any]]) -> str:
+    """The demo's own wall times, first run and resumed runs apart (Markdown)."""
+    lines = ["| run | started | wall time | sensitivity | matrix | curriculum | load at start (CPUs) |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for t in times:
+        p = t.get("parts_s", {})
+        load = "-" if t.get("load_at_start") is None else f"{t['load_at_start']:.1f}"
+        lines.append(f"| {t['run']}{' (--quick)' if t.get('quick') else ''} | {t['started']} | {t['wall_s']:.0f} s | "
+                     f"{p.get('sensitivity', 0):.0f} s | {p.get('matrix', 0):.0f} s | {p.get('curriculum', 0):.0f} s | "
+                     f"{load} ({t.get('cpus')}) |")
+    return "Wall time of this demo, measured by itself (a resumed run reuses what the first one kept):\n\n" + "\n".join(lines) + "\n"
 
 
 def _curriculum_run(args: argparse.Namespace, out: Path) -> Path:

@@ -80,6 +80,12 @@ def test_demo_quick(tmp_path, capsys):
     # a rerun resumes: the training has nothing left to do and the log keeps its records
     assert run("demo", "--out", str(out), "--quick", "--no-ga3c", "--workers", "0", "--no-progress") == 0
     assert len((out / "curriculum" / "curriculum.jsonl").read_text().splitlines()) == len(records)
+    # the demo's own wall times, first run and resumed run apart, in its index
+    times = [json.loads(line) for line in (out / "demo_times.jsonl").read_text().splitlines()]
+    assert [t["run"] for t in times] == ["first", "resumed"]
+    assert all(t["wall_s"] >= sum(t["parts_s"].values()) - 1 for t in times)
+    index = (out / "README.md").read_text()
+    assert "| first (--quick) |" in index and "| resumed (--quick) |" in index
 
 
 def test_evaluate_several_configs_with_trajectories(tmp_path, capsys):
