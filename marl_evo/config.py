@@ -36,6 +36,9 @@ INTEGER_VARIABLES = frozenset({"room_number", "pedestrian_number"})
 INITIAL_HEADINGS = ("random", "goal")
 VELOCITY_ESTIMATES = ("exact", "difference", "kalman")
 """How a policy sees other agents' velocities (`marl_evo.sensors.estimation`)."""
+MAP_FAMILIES = ("rooms", "empty", "open", "forest", "campus", "irregular")
+"""The map families a config may name (built in `marl_evo.maps.families`; the map registry accepts
+only these names, so the two lists stay equal)."""
 
 
 @dataclass(frozen=True)
@@ -239,11 +242,9 @@ class EnvConfig:
         object.__setattr__(self, "convexity", _check_convexity("EnvConfig", self.convexity))
         if not isinstance(self.map_family, str):
             raise ValueError(f"EnvConfig.map_family = {self.map_family!r}: expected a string")
-        from marl_evo.maps.registry import map_family_names  # lazy: maps import this module
-
-        if self.map_family not in map_family_names():
+        if self.map_family not in MAP_FAMILIES:
             raise ValueError(
-                f"EnvConfig.map_family = {self.map_family!r}: expected one of {sorted(map_family_names())}"
+                f"EnvConfig.map_family = {self.map_family!r}: expected one of {sorted(MAP_FAMILIES)}"
             )
         if self.initial_heading not in INITIAL_HEADINGS:
             raise ValueError(

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from marl_evo.config import EnvConfig
-from marl_evo.controllers.base import Controller, make_controller
+from marl_evo.controllers import Controller, make_controller
 from marl_evo.reward import StepScore, perfscore_step
 from marl_evo.sensors.observation import observation_size, observe
 from marl_evo.world.core import check_actions, load_scenario, step_world

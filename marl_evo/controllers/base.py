@@ -5,10 +5,15 @@ returns actions in the common action space (speed [m/s], heading change [rad]); 
 them to each agent's limits. A controller that reads an observation names its kind in
 ``observation`` ("full" or "ga3c") and the simulation builds it for the masked agents; scripted
 controllers read their plan and the world state directly (``observation = None``).
+
+Implementations register themselves with `register_controller`, and importing the package
+`marl_evo.controllers` imports the built-in ones: look controllers up through it (`make_controller`,
+`controller_names`), so that every built-in one is registered.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
@@ -52,18 +57,14 @@ def register_controller(name: str) -> Callable[[type[Controller]], type[Controll
 
 
 def controller_names() -> tuple[str, ...]:
-    _load_builtin()
     return tuple(_CONTROLLERS)
 
 
 def make_controller(name: str, **kwargs) -> Controller:
     """A registered controller by name, or a "module:Class" string."""
-    _load_builtin()
     if name in _CONTROLLERS:
         return _CONTROLLERS[name](**kwargs)
     if ":" in name:
-        import importlib
-
         module, _, attr = name.partition(":")
         try:
             cls = getattr(importlib.import_module(module), attr)
@@ -71,23 +72,3 @@ def make_controller(name: str, **kwargs) -> Controller:
             raise ValueError(f"controller {name!r} could not be imported: {exc}") from None
         return cls(**kwargs)
     raise ValueError(f"unknown controller {name!r}; expected one of {sorted(_CONTROLLERS)} or 'module:Class'")
-
-
-def _load_builtin() -> None:
-    import marl_evo.controllers.classical  # noqa: F401
-    import marl_evo.controllers.policy  # noqa: F401
-    import marl_evo.controllers.scripted  # noqa: F401
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
-
-
-def velocity_to_action(state: WorldState, velocity: np.ndarray) -> np.ndarray:
-    """The action (speed, heading change) that moves each agent at ``velocity`` [E, N, 2] as far as its
-    limits allow: it turns towards the velocity (at most ``max_turn``) and moves at its speed."""
-    speed = np.hypot(velocity[..., 0], velocity[..., 1])
-    target = np.where(speed > 1e-12, np.arctan2(velocity[..., 1], velocity[..., 0]), state.heading)
-    turn = np.clip(wrap_angle(target - state.heading), -state.max_turn, state.max_turn)
-    return np.stack([np.minimum(speed, state.v_max), turn], axis=-1)

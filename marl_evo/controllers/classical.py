@@ -31,8 +31,9 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit
 
-from marl_evo.controllers.base import Controller, register_controller, velocity_to_action
+from marl_evo.controllers.base import Controller, register_controller
 from marl_evo.world.geometry import segment_distance
+from marl_evo.world.kinematics import velocity_to_action
 from marl_evo.world.state import WorldState
 
 __all__ = ["SamplingMPC", "SocialForce", "navigation_field"]

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from marl_evo.controllers.base import Controller, register_controller, velocity_to_action
+from marl_evo.controllers.base import Controller, register_controller
 from marl_evo.rng import counter_uniform
+from marl_evo.world.kinematics import velocity_to_action
 from marl_evo.world.state import WorldState
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+import marl_evo.maps.families  # noqa: F401  (registers the built-in families)
 from marl_evo.maps.base import Map
 from marl_evo.maps.families.common import MapGenerationError
 from marl_evo.maps.registry import get_map_family, map_family_names, register_map_family

@@ -1,4 +1,9 @@
-"""Map families registered by name, so configs and files can pick one with a string."""
+"""Map families registered by name, so configs and files can pick one with a string.
+
+The families (`marl_evo.maps.families`) register themselves when `marl_evo.maps` is imported (which
+every import of this module does first). A family's name must be one of
+`marl_evo.config.MAP_FAMILIES`, the names a config accepts.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from marl_evo.config import MAP_FAMILIES
 
 if TYPE_CHECKING:
     from marl_evo.config import EnvConfig
@@ -18,7 +25,12 @@ _FAMILIES: dict[str, MapBuilder] = {}
 
 
 def register_map_family(name: str) -> Callable[[MapBuilder], MapBuilder]:
-    """Decorator: register a map builder under ``name``."""
+    """Decorator: register a map builder under ``name`` (one of `marl_evo.config.MAP_FAMILIES`)."""
+    if name not in MAP_FAMILIES:
+        raise ValueError(
+            f"map family {name!r} is not in marl_evo.config.MAP_FAMILIES {list(MAP_FAMILIES)}: add it there, "
+            "so that configs accept it"
+        )
 
     def decorate(builder: MapBuilder) -> MapBuilder:
         if name in _FAMILIES and _FAMILIES[name] is not builder:
@@ -30,17 +42,12 @@ def register_map_family(name: str) -> Callable[[MapBuilder], MapBuilder]:
 
 
 def map_family_names() -> tuple[str, ...]:
-    _load_builtin()
+    """The registered families' names, in registration order."""
     return tuple(_FAMILIES)
 
 
 def get_map_family(name: str) -> MapBuilder:
-    _load_builtin()
     try:
         return _FAMILIES[name]
     except KeyError:
         raise ValueError(f"unknown map family {name!r}; expected one of {sorted(_FAMILIES)}") from None
-
-
-def _load_builtin() -> None:
-    import marl_evo.maps.families  # noqa: F401  (registers rooms, empty, forest, campus, irregular)

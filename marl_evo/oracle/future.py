@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from marl_evo.controllers.base import make_controller
+from marl_evo.controllers import make_controller
 from marl_evo.world.core import load_scenario, step_world
 from marl_evo.world.scenario import SCRIPTED_WALKERS, Scenario
 from marl_evo.world.state import ROBOT, WorldState

@@ -22,12 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from marl_evo.controllers.base import Controller, wrap_angle
+from marl_evo.controllers.base import Controller
 from marl_evo.oracle.ceiling import DEFAULT_REFINE, DEFAULT_RESOLUTION, certified_path, scenario_problem
 from marl_evo.oracle.future import record_futures
 from marl_evo.oracle.reach import UNREACHABLE, move_offsets, move_widths, static_time_to_go, time_to_go
 from marl_evo.oracle.solve import make_grid, wall_distance
 from marl_evo.oracle.steer import steer
+from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import ROBOT, WorldState
 
 

@@ -28,11 +28,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from marl_evo.controllers.base import Controller, wrap_angle
+from marl_evo.controllers.base import Controller
 from marl_evo.controllers.classical import navigation_field
 from marl_evo.oracle.reach import UNREACHABLE, move_offsets, move_widths, time_to_go
 from marl_evo.oracle.steer import steer
 from marl_evo.world.geometry import segment_distance
+from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import WorldState
 
 __all__ = ["PredictivePlanner", "predict"]

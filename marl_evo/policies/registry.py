@@ -34,8 +34,12 @@ import numpy as np
 import torch
 
 from marl_evo.config import EnvConfig
-from marl_evo.controllers.base import Controller, controller_names, make_controller
-from marl_evo.controllers.policy import PolicyController
+from marl_evo.controllers import Controller, PolicyController, controller_names, make_controller
+from marl_evo.oracle.navigator import OracleController
+from marl_evo.planning.navigator import WaypointNavigator
+from marl_evo.planning.predictive import PredictivePlanner
+from marl_evo.policies.ga3c_cadrl import GA3CCADRL
+from marl_evo.sensors.estimation import EstimatedSensing
 from marl_evo.sensors.observation import observation_size
 
 __all__ = [
@@ -139,8 +143,6 @@ class OraclePolicy(ScriptedPolicy):
         super().__init__(ORACLE)
 
     def as_controller(self) -> Controller:
-        from marl_evo.oracle.navigator import OracleController
-
         return OracleController()
 
 
@@ -155,8 +157,6 @@ class PredictivePolicy(ScriptedPolicy):
         super().__init__(PREDICTIVE)
 
     def as_controller(self) -> Controller:
-        from marl_evo.planning.predictive import PredictivePlanner
-
         return PredictivePlanner()
 
 
@@ -169,7 +169,7 @@ class GA3CPolicy(RobotPolicy):
         self.observation = "ga3c"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        from marl_evo.policies.rsl_models import decode_discrete
+        from marl_evo.policies.rsl_models import decode_discrete  # lazy: rsl_models loads rsl_rl (seconds)
 
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
         with torch.inference_mode():
@@ -186,7 +186,7 @@ class TorchPolicy(RobotPolicy):
     """
 
     def __init__(self, spec: str, actor: torch.nn.Module, meta: Mapping[str, Any]) -> None:
-        from marl_evo.policies.rsl_models import v_pref_from_observation
+        from marl_evo.policies.rsl_models import v_pref_from_observation  # lazy: it loads rsl_rl (seconds)
 
         self.spec = spec
         self.actor = actor.eval()
@@ -198,6 +198,7 @@ class TorchPolicy(RobotPolicy):
         self._v_pref = lambda obs: v_pref_from_observation(obs, self.observation, int(meta.get("lidar_beams", 0)))
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        # lazy: torch's training stack (tensordict, rsl_rl) takes seconds to import
         from tensordict import TensorDict
 
         from marl_evo.policies.rsl_models import decode_actions
@@ -240,8 +241,6 @@ class NavigatorPolicy(RobotPolicy):
         )
 
     def as_controller(self) -> Controller:
-        from marl_evo.planning.navigator import WaypointNavigator
-
         return WaypointNavigator(
             self.inner.as_controller(), walls_as_neighbours=self.walls_as_neighbours, **self.sensors
         )
@@ -300,8 +299,6 @@ class SensedPolicy(RobotPolicy):
         return self.inner(obs)
 
     def as_controller(self) -> Controller:
-        from marl_evo.sensors.estimation import EstimatedSensing
-
         return EstimatedSensing(self.inner.as_controller(), self.sigma, self.velocity, **self.sensors)
 
     @property
@@ -363,8 +360,6 @@ def _looks_like_path(spec: str) -> bool:
 
 
 def _load_ga3c(spec: str) -> GA3CPolicy:
-    from marl_evo.policies.ga3c_cadrl import GA3CCADRL
-
     prefix = spec[len(GA3C_PREFIX) :]
     if not prefix:
         raise ValueError(f"policy spec {spec!r}: 'ga3c-cadrl:' needs a checkpoint prefix, e.g. ga3c-cadrl:DIR/network_01900000")
@@ -445,6 +440,7 @@ def _load_torch(spec: str, path: Path) -> TorchPolicy:
 
 def build_actor(meta: Mapping[str, Any]) -> torch.nn.Module:
     """An untrained actor of the class and arguments ``meta`` describes (weights loaded by the caller)."""
+    # lazy: torch's training stack (rsl_rl, tensordict) takes seconds to import
     from rsl_rl.utils import resolve_class
     from tensordict import TensorDict
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from marl_evo.controllers.base import wrap_angle
 from marl_evo.world.geometry import pairwise_clearance, segment_distance, sweep_discs
+from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.scenario import Scenario
 from marl_evo.world.state import MAX_WAYPOINTS, ROBOT, WorldState
 

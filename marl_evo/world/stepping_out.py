@@ -28,6 +28,7 @@ from marl_evo.config import EnvConfig
 from marl_evo.maps import Map
 from marl_evo.rng import STREAMS
 from marl_evo.world.placement import PATH_MARGIN, PREFERRED_GAP
+from marl_evo.world.walkers import SCRIPTED_WALKERS, AgentPlan, WalkerPaths
 
 WALL_BAND = 0.15
 """Width [m] of the band of start centres, from the walker's radius + `PATH_MARGIN` (rounded up to
@@ -66,9 +67,7 @@ def hide_walkers(world_map: Map, config: EnvConfig, robot, pedestrians: list, rn
     """``pedestrians`` with the last ``config.hidden_pedestrians`` scripted walkers made hidden walkers
     for the route of ``robot`` (an `AgentSpec`). A walker for which no start is found (no wall near the
     route, a route too short) is left as it was."""
-    from scipy.spatial import cKDTree
-
-    from marl_evo.world.scenario import SCRIPTED_WALKERS
+    from scipy.spatial import cKDTree  # lazy: scipy.spatial takes about half a second to import
 
     k = config.hidden_pedestrians
     chosen = [i for i, a in enumerate(pedestrians) if a.controller in SCRIPTED_WALKERS][-k:] if k else []
@@ -122,8 +121,6 @@ def _route(world_map: Map, start: tuple[float, float], goal: tuple[float, float]
 
 def _hidden_walker(world_map: Map, config: EnvConfig, agent, route, tree, band, others, rng: np.random.Generator):
     """A hidden walker in place of ``agent`` (same radius), or None where no start fits."""
-    from marl_evo.world.scenario import AgentPlan, WalkerPaths
-
     points, along = route
     spots, d_route, nearest = band
     radius = agent.radius

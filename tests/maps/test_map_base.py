@@ -10,9 +10,9 @@ import pytest
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
-from marl_evo.config import EnvConfig
+from marl_evo.config import MAP_FAMILIES, EnvConfig
 from marl_evo.maps import Map, generate_map, map_family_names
-from marl_evo.maps.registry import get_map_family
+from marl_evo.maps.registry import get_map_family, register_map_family
 
 
 def u_shape() -> Map:
@@ -190,3 +190,13 @@ def test_bad_input():
 
 def test_registered_families():
     assert {"rooms", "empty", "forest", "campus", "irregular"} <= set(map_family_names())
+
+
+def test_registered_families_are_the_configs():
+    # the config validates map_family against its own tuple; the registry holds the builders
+    assert sorted(map_family_names()) == sorted(MAP_FAMILIES)
+    assert len(set(MAP_FAMILIES)) == len(MAP_FAMILIES)
+    for name in MAP_FAMILIES:
+        assert EnvConfig(map_family=name).map_family == name
+    with pytest.raises(ValueError, match="MAP_FAMILIES"):
+        register_map_family("no-such-family")
