@@ -188,8 +188,6 @@ def _save_trajectories(path: str, points, records) -> None:
     np.savez_compressed(path, **arrays)
 
 
-
-
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "evaluate",
