@@ -68,3 +68,30 @@ def test_oracle_rows():
     assert len(rows) == 3 and all(unit == "s/episode" and 0 < value < 60 for _, value, unit in rows[:2])
     assert rows[2][2] == "ms" and 0 < rows[2][1] < 1000
     assert rows[1][1] <= rows[0][1]  # recording the future is part of the whole
+
+
+def test_load_rows_time_training_alone_and_beside_busy_loops(monkeypatch):
+    from marl_evo.bench import load
+
+    class FakeRunner:  # the timing of a real run is the bench's job; here: which figures and their arithmetic
+        class env:
+            @staticmethod
+            def close():
+                pass
+
+    spinning = []
+    monkeypatch.setattr(load, "_runner", lambda *a, **k: FakeRunner())
+    def fake_learn(runner, iterations):
+        busy = [p for p in __import__("multiprocessing").active_children() if p.is_alive()]
+        spinning.append(len(busy))
+        return 0.2 if busy else 0.1
+    monkeypatch.setattr(load, "_time_learn", fake_learn)
+    rows = load.rows(quick=True)
+    cores = __import__("os").cpu_count()
+    assert spinning == [0, cores]  # alone, then beside one busy loop per core
+    assert [unit for _, _, unit in rows] == ["samples/s", "samples/s", "x"]
+    alone, beside, slowdown = (value for _, value, _ in rows)
+    assert abs(alone / beside - 2.0) < 1e-9 and abs(slowdown - 2.0) < 1e-9
+    with load.BusyLoops(1) as hogs:  # the loops stop when the block ends
+        assert all(p.is_alive() for p in hogs.procs)
+    assert not any(p.is_alive() for p in hogs.procs)

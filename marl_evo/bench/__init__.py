@@ -17,6 +17,7 @@ SECTIONS: dict[str, str] = {
     "learning": "marl_evo.bench.learning",
     "evaluation": "marl_evo.bench.evaluation",
     "oracle": "marl_evo.bench.oracle",
+    "load": "marl_evo.bench.load",
 }
 
 Row = tuple[str, float, str]

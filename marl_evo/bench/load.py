@@ -1,0 +1,76 @@
+"""How training degrades beside other processes: PPO end to end alone and beside busy loops.
+
+A tool on a shared machine should slow by no more than the share of the CPU it loses. This section
+times the same short PPO run (`marl_evo.bench.learning`'s open-arena runner, scenarios prefetched in a
+worker process, one torch and one numba thread) alone and beside ``cores`` busy loops (processes that
+only spin), alternating so that both see the same machine. With the run's main loop and its prefetch
+worker as two runnable processes beside ``cores`` spinning ones, a fair share of the cores would slow
+it by about (2 + cores) / cores (2x on 2 cores); the rows give the measured slowdown beside that figure.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+
+import torch
+
+from marl_evo.bench.learning import _runner, _time_learn
+
+Row = tuple[str, float, str]
+
+
+def _spin(stop) -> None:  # a busy loop: pure Python, no system calls, until told to stop
+    while not stop.is_set():
+        for _ in range(100_000):
+            pass
+
+
+class BusyLoops:
+    """``n`` spinning processes while the ``with`` block runs."""
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        # fork where there is one: a spawned child would import the package (and torch) before spinning
+        self.ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self.stop = self.ctx.Event()
+        self.procs: list = []
+
+    def __enter__(self) -> BusyLoops:
+        self.procs = [self.ctx.Process(target=_spin, args=(self.stop,), daemon=True) for _ in range(self.n)]
+        for p in self.procs:
+            p.start()
+        time.sleep(0.5)  # let them start spinning
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        for p in self.procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+
+
+def rows(quick: bool = False) -> list[Row]:
+    cores = os.cpu_count() or 1
+    num_envs, steps = (16, 16) if quick else (64, 32)
+    iterations = 1 if quick else 4
+    batch = num_envs * steps
+    torch.manual_seed(0)
+    runner = _runner(num_envs, steps, prefetch=True)
+    alone, beside = [], []
+    try:
+        for _ in range(1 if quick else 2):  # alternating: both see the same machine
+            alone.append(_time_learn(runner, iterations) / (iterations * batch))
+            with BusyLoops(cores):
+                beside.append(_time_learn(runner, iterations) / (iterations * batch))
+    finally:
+        runner.env.close()
+    a, b = 1 / min(alone), 1 / min(beside)
+    fair = (2 + cores) / cores
+    return [
+        (f"PPO end to end, {num_envs} envs x {steps} steps, alone", a, "samples/s"),
+        (f"the same beside {cores} busy loop(s)", b, "samples/s"),
+        (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", a / b, "x"),
+    ]
