@@ -44,6 +44,7 @@ PLACES = {
     "rng": "config",
     "stats": "config",
     "plain_json": "config",
+    "shared_files": "config",
     "threads": "config",
     "executors": "config",
     "data": "config",
@@ -75,8 +76,6 @@ PLACES = {
 # Arrows up that remain, as (importer, imported) with the reason each is tolerated for now; the test
 # fails on any other, and on an entry here that no longer exists.
 KNOWN_UPWARD: dict[tuple[str, str], str] = {
-    ("marl_evo.bench.evaluation", "marl_evo.commands.common"):
-        "the benchmark finds the shared GA3C-CADRL checkpoint with the commands' find_ga3c",
     ("marl_evo.vec_env", "marl_evo.curriculum.base"):
         "the training env reports finished episodes as the curriculum's EpisodeOutcome record",
 }

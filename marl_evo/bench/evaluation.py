@@ -21,13 +21,12 @@ import time
 import numpy as np
 
 from marl_evo.config import DESIGN_VARIABLES, paper_ranges
+from marl_evo.shared_files import find_ga3c
 
 PAPER_EPISODES = 7 * 2 * 5000
 
 
 def _policy_spec() -> tuple[str, str]:
-    from marl_evo.commands.common import find_ga3c
-
     ga3c = find_ga3c()
     return (ga3c, "GA3C-CADRL") if ga3c else ("straight", "straight")
 

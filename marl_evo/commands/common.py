@@ -6,8 +6,6 @@ import argparse
 import os
 from pathlib import Path
 
-GA3C_CHECKPOINT = "network_01900000"
-
 
 def add_executor_arguments(p: argparse.ArgumentParser, workers: int | None = None) -> None:
     p.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -35,22 +33,6 @@ def check_executor_arguments(args: argparse.Namespace) -> None:
 def split_specs(text: str | None) -> list[str]:
     """Comma-separated policy specs, stripped, empty entries dropped."""
     return [s.strip() for s in (text or "").split(",") if s.strip()]
-
-
-def find_ga3c(explicit: str | None = None) -> str | None:
-    """The published GA3C-CADRL spec: ``explicit`` (a spec or a checkpoint prefix), else the checkpoint
-    in ``$MARL_EVO_SHARED/ga3c_cadrl`` or in ``../shared/ga3c_cadrl`` next to the working directory."""
-    if explicit:
-        return explicit if explicit.startswith("ga3c-cadrl:") else f"ga3c-cadrl:{explicit}"
-    candidates = []
-    if os.environ.get("MARL_EVO_SHARED"):
-        candidates.append(Path(os.environ["MARL_EVO_SHARED"]) / "ga3c_cadrl")
-    candidates += [Path.cwd().parent / "shared" / "ga3c_cadrl", Path.cwd() / "shared" / "ga3c_cadrl"]
-    for folder in candidates:
-        prefix = folder / GA3C_CHECKPOINT
-        if Path(str(prefix) + ".index").is_file():
-            return f"ga3c-cadrl:{prefix}"
-    return None
 
 
 def shipped_policies(root: str | Path | None = None) -> list[str]:

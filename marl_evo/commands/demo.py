@@ -23,9 +23,9 @@ from typing import Any
 from marl_evo.commands.common import (
     add_executor_arguments,
     check_executor_arguments,
-    find_ga3c,
     shipped_policies,
 )
+from marl_evo.shared_files import find_ga3c
 
 SIZES = {
     "default": {"maps": 20, "episodes": 200, "sweep": 5, "matrix_episodes": 50},

@@ -9,10 +9,10 @@ from pathlib import Path
 from marl_evo.commands.common import (
     add_executor_arguments,
     check_executor_arguments,
-    find_ga3c,
     shipped_policies,
     split_specs,
 )
+from marl_evo.shared_files import find_ga3c
 
 DEFAULT_PEDESTRIANS = ("static", "linear", "circle", "random_walk", "social_force")
 
