@@ -86,7 +86,7 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path, validation: Seque
                 label="imitation rounds: success of the episodes driven (teacher share falling)")
         ax.plot(at, [r["collision"] for r in data["imitation"]], "o--", color="tab:red", alpha=0.6)
         ax.axvline(at[-1], color="grey", lw=0.8, ls=":")
-        ax.text(at[-1], 1.01, " PPO starts", color="grey", fontsize=8, va="bottom",
+        ax.text(at[-1], 0.01, " PPO starts", color="grey", fontsize=8, va="bottom",
                 transform=ax.get_xaxis_transform())
     for point in validation:
         x = float(point["steps"]) / 1e6
@@ -108,7 +108,7 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path, validation: Seque
     ax.set_ylabel("share of episodes")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=7, loc="lower right", framealpha=0.9)
     ax.set_title(title or Path(run_dir).name)
     fig.tight_layout()
     out = Path(out)
