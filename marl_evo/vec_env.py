@@ -59,7 +59,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from marl_evo.config import EnvConfig
-from marl_evo.policies.rsl_models import ACTION_KINDS, decode_actions, num_actions
+from marl_evo.controllers.action_codes import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 from marl_evo.world.placement import PlacementError, new_goal

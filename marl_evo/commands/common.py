@@ -7,14 +7,19 @@ import os
 from pathlib import Path
 
 
-def add_executor_arguments(p: argparse.ArgumentParser, workers: int | None = None) -> None:
+def add_executor_arguments(p: argparse.ArgumentParser, workers: int | None = None, why: str = "") -> None:
+    """--executor, --workers, --address and --no-progress. ``workers`` is the default (None: the CPU
+    count, the default of the commands that run many independent chunks); a command whose default
+    differs says ``why`` in its help."""
     p.add_argument("--executor", choices=("local", "ray"), default="local",
                    help="where chunks run: a local process pool (default) or Ray (optional extra: "
                    "pip install \"marl-evo[ray]\")")
     default = "the CPU count" if workers is None else str(workers)
+    if workers is not None and not why:
+        raise ValueError("add_executor_arguments: a default other than the CPU count needs its reason")
     p.add_argument("--workers", type=int, default=workers,
-                   help=f"worker processes (local) or CPUs of a local Ray cluster (default: {default}; "
-                   "0 = in this process)")
+                   help=f"worker processes (local) or CPUs of a local Ray cluster (default: {default}"
+                   f"{', ' + why if why else ''}; 0 = in this process; the results are the same for any number)")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -37,12 +42,15 @@ def split_specs(text: str | None) -> list[str]:
 
 def shipped_policies(root: str | Path | None = None) -> list[str]:
     """Trained checkpoints the project ships under ``policies/`` (run folders with a policy.pt, or .pt
-    files), as policy specs."""
+    files), as policy specs that drive each as it was trained (``wp+`` for a waypoint-trained policy)."""
+    from marl_evo.policies.registry import as_trained  # lazy: torch
+
+
     base = Path(root) if root is not None else Path(__file__).resolve().parents[2] / "policies"
     if not base.is_dir():
         return []
     found = sorted({str(p.parent) for p in base.glob("*/policy.pt")} | {str(p) for p in base.glob("*.pt")})
-    return found
+    return [as_trained(p) for p in found]
 
 
 FILE_OUTPUTS = frozenset({"maps", "map", "render", "curriculum-plot"})

@@ -117,6 +117,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     resumed = (out / TIMES_NAME).is_file()  # a finished demo was here: its parts resume from what they kept
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     parts: dict[str, float] = {}
+    started = datetime.datetime.now().isoformat(timespec="seconds")
     t0 = time.perf_counter()
     sens = run_sensitivity(
         main, ranges=ranges,
@@ -140,7 +141,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     run_dir = _curriculum_run(args, out) if CURRICULUM_RUN.is_file() else None
     parts["curriculum"] = time.perf_counter() - t1
     wall = time.perf_counter() - t0
-    times = _record_times(out, {"started": datetime.datetime.now().isoformat(timespec="seconds"),
+    times = _record_times(out, {"started": started,
                                 "run": "resumed" if resumed else "first", "wall_s": round(wall, 1),
                                 "parts_s": {k: round(v, 1) for k, v in parts.items()},
                                 "load_at_start": None if load is None else round(load, 2), "cpus": os.cpu_count(),

@@ -228,6 +228,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "the success rate beside the ceiling and as a fraction of it, and 'solvable' per episode")
     p.add_argument("--ceiling-cache", default=None,
                    help="folder of kept ceilings (default: as `marl-evo ceiling`)")
-    add_executor_arguments(p, workers=0)
+    add_executor_arguments(
+        p, workers=0, why="not the CPU count as in sensitivity and matrix: one policy on one set is usually too few "
+        "episodes to repay each worker's start (importing torch and loading the policy, a few seconds)")
     p.set_defaults(func=cmd_evaluate)
     return p

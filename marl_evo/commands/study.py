@@ -43,6 +43,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--ship", default=None, metavar="DIR",
                    help="afterwards, export the best curriculum run (chosen on validation) and the uniform run of "
                    "the same seed as DIR/ppo_rooms_curriculum.pt and DIR/ppo_rooms_dr.pt, with model cards")
-    add_executor_arguments(p, workers=2)
+    add_executor_arguments(
+        p, workers=2, why="not the CPU count: each worker trains a whole run on one thread, and the study was "
+        "sized for two runs at a time on a 2-core machine")
     p.set_defaults(func=cmd_study)
     return p

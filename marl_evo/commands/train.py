@@ -38,7 +38,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "(local, by --workers), or Ray; the results are the same")
     p.add_argument("--workers", type=int, default=0,
                    help="scoring worker processes (local) or CPUs of a local Ray cluster (default: 0, in this "
-                   "process)")
+                   "process, not the CPU count as in sensitivity and matrix: a stage's scoring episodes are few, and "
+                   "training already keeps a core busy; the results are the same for any number)")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local cluster)")
     p.add_argument("--threads", type=int, default=None,
                    help="torch and numba threads (default: the TOML's threads, 1 if it gives none); a resumed "

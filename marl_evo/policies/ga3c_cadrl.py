@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from marl_evo.controllers.action_codes import GA3C_ACTIONS
 from marl_evo.policies.tf_checkpoint import CheckpointError, read_tf_checkpoint
 
 __all__ = ["GA3CCADRL", "GA3C_ACTIONS", "GA3C_MAX_OTHERS", "GA3C_OBS_SIZE", "GA3C_OTHER_SIZE"]
@@ -29,24 +30,6 @@ GA3C_HOST_SIZE = 4
 GA3C_OBS_SIZE = 1 + GA3C_HOST_SIZE + GA3C_MAX_OTHERS * GA3C_OTHER_SIZE  # 138
 GA3C_HIDDEN = 64
 
-#: The 11 discrete actions: (speed as a fraction of the preferred speed, heading change [rad]).
-GA3C_ACTIONS: np.ndarray = np.array(
-    [
-        [1.0, -np.pi / 6],
-        [1.0, -np.pi / 12],
-        [1.0, 0.0],
-        [1.0, np.pi / 12],
-        [1.0, np.pi / 6],
-        [0.5, -np.pi / 6],
-        [0.5, 0.0],
-        [0.5, np.pi / 6],
-        [0.0, -np.pi / 6],
-        [0.0, 0.0],
-        [0.0, np.pi / 6],
-    ],
-    dtype=np.float64,
-)
-GA3C_ACTIONS.setflags(write=False)
 
 # Normalisation used inside the original graph: x_norm = (x - mean) / std.
 _HOST_MEAN = [0.0, 0.0, 1.0, 0.5]  # dist to goal, heading to goal, preferred speed, radius

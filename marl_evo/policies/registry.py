@@ -35,6 +35,7 @@ import torch
 
 from marl_evo.config import EnvConfig
 from marl_evo.controllers import Controller, PolicyController, controller_names, make_controller
+from marl_evo.controllers.action_codes import decode_actions
 from marl_evo.oracle.navigator import OracleController
 from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.planning.predictive import PredictivePlanner
@@ -53,6 +54,7 @@ __all__ = [
     "ScriptedPolicy",
     "SensedPolicy",
     "TorchPolicy",
+    "as_trained",
     "load",
     "spec_help",
     "spec_label",
@@ -200,8 +202,6 @@ class TorchPolicy(RobotPolicy):
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         # lazy: torch's training stack (tensordict, rsl_rl) takes seconds to import
         from tensordict import TensorDict
-
-        from marl_evo.policies.rsl_models import decode_actions
 
         obs = np.asarray(obs, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[1] != int(self.meta["obs_dim"]):
@@ -353,6 +353,14 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
                 f"episode's goal instead (use wp+{spec} to drive it as it was trained)", stacklevel=3)
         return policy
     raise ValueError(f"unknown policy spec {spec!r}: expected {spec_help()}")
+
+
+def as_trained(path: str | Path) -> str:
+    """The spec that drives the policy file (or run folder) ``path`` as it was trained: ``wp+PATH`` for a
+    policy whose goal was the navigator's waypoint, else ``PATH``."""
+    file = resolve_checkpoint(Path(path))
+    meta, _ = read_policy_file(file, str(path))
+    return f"{NAVIGATOR_PREFIX}{path}" if meta.get("goal") == "waypoint" else str(path)
 
 
 def _looks_like_path(spec: str) -> bool:

@@ -26,7 +26,6 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 import torch
 from rsl_rl.models import MLPModel
 from rsl_rl.modules import MLP
@@ -34,7 +33,16 @@ from rsl_rl.modules.distribution import Distribution
 from tensordict import TensorDict
 from torch import Tensor, nn
 
-from marl_evo.policies.ga3c_cadrl import GA3C_ACTIONS, GA3C_OBS_SIZE, GA3CCADRL
+from marl_evo.controllers.action_codes import (
+    ACTION_KINDS,
+    GA3C_ACTIONS,
+    decode_actions,
+    decode_continuous,
+    decode_discrete,
+    num_actions,
+    v_pref_from_observation,
+)
+from marl_evo.policies.ga3c_cadrl import GA3C_OBS_SIZE, GA3CCADRL
 from marl_evo.sensors.observation import NEIGHBOUR_FEATURES, FullLayout
 
 __all__ = [
@@ -52,50 +60,7 @@ __all__ = [
     "v_pref_from_observation",
 ]
 
-ACTION_KINDS = ("continuous", "discrete")
 NUM_GA3C_ACTIONS = len(GA3C_ACTIONS)
-
-
-# ------------------------------------------------------------------------------------ action codes
-def num_actions(kind: str) -> int:
-    """rsl-rl's ``num_actions`` for an action kind."""
-    if kind == "continuous":
-        return 2
-    if kind == "discrete":
-        return 1
-    raise ValueError(f"unknown action kind {kind!r}; expected one of {ACTION_KINDS}")
-
-
-def decode_discrete(index: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
-    """(speed, heading change) [M, 2] for GA3C action indices [M] (rounded, clipped to 0..10)."""
-    idx = np.clip(np.rint(np.asarray(index, dtype=np.float64)), 0, NUM_GA3C_ACTIONS - 1).astype(np.int64)
-    out = GA3C_ACTIONS[idx].copy()
-    out[:, 0] *= np.asarray(v_pref, dtype=np.float64)
-    return out
-
-
-def decode_continuous(raw: np.ndarray, v_pref: np.ndarray, max_turn: np.ndarray | float) -> np.ndarray:
-    """(speed, heading change) [M, 2] for normalised actions [M, 2] in [-1, 1]^2 (clipped)."""
-    a = np.clip(np.asarray(raw, dtype=np.float64), -1.0, 1.0)
-    speed = np.asarray(v_pref, dtype=np.float64) * 0.5 * (a[:, 0] + 1.0)
-    return np.stack([speed, np.asarray(max_turn, dtype=np.float64) * a[:, 1]], axis=1)
-
-
-def decode_actions(raw: np.ndarray, kind: str, v_pref: np.ndarray, max_turn: np.ndarray | float) -> np.ndarray:
-    """Raw policy outputs [M, num_actions(kind)] -> (speed [m/s], heading change [rad]) [M, 2]."""
-    raw = np.asarray(raw)
-    if kind == "discrete":
-        return decode_discrete(raw.reshape(len(raw), -1)[:, 0], v_pref)
-    if kind == "continuous":
-        return decode_continuous(raw, v_pref, max_turn)
-    raise ValueError(f"unknown action kind {kind!r}; expected one of {ACTION_KINDS}")
-
-
-def v_pref_from_observation(obs: np.ndarray, kind: str, lidar_beams: int) -> np.ndarray:
-    """The observing agents' preferred speeds, read from their own observations [M, D]."""
-    if kind == "ga3c":
-        return np.asarray(obs)[:, 3]
-    return np.asarray(obs)[:, lidar_beams + 3]  # self block: speed, preferred speed, radius
 
 
 # ---------------------------------------------------------------------------------- distribution

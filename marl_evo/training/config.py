@@ -17,7 +17,7 @@ from typing import Any
 import tomli_w
 
 from marl_evo.config import EnvConfig, load_toml
-from marl_evo.policies.rsl_models import ACTION_KINDS
+from marl_evo.controllers.action_codes import ACTION_KINDS
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.vec_env import GOAL_KINDS
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -155,3 +157,15 @@ def test_config_mismatch_is_reported_before_work(tmp_path):
     path = _policy_file(tmp_path / "policy.pt")
     with pytest.raises(ValueError, match="lidar_beams = 36.*config has 360"):
         load(str(path), TINY.replace(lidar_beams=360))
+
+
+def test_shipped_policies_are_driven_as_they_were_trained():
+    """A waypoint-trained shipped policy is listed inside the navigator (wp+), the others as files."""
+    from marl_evo.commands.common import shipped_policies
+    from marl_evo.policies.registry import as_trained
+
+    root = Path(__file__).resolve().parents[2] / "policies"
+    specs = shipped_policies(root)
+    assert f"wp+{root / 'ppo_rooms.pt'}" in specs
+    assert str(root / "ppo_open_arena.pt") in specs
+    assert as_trained(root / "ppo_open_arena.pt") == str(root / "ppo_open_arena.pt")
