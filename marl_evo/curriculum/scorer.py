@@ -30,6 +30,7 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.curriculum.base import EpisodeOutcome
 from marl_evo.policies.registry import RobotPolicy, TorchPolicy
+from marl_evo.threads import current_threads, restore_threads
 
 __all__ = ["CallablePolicy", "PolicyScorer", "placeable_seeds", "score_chunk"]
 
@@ -133,21 +134,6 @@ def placeable_seeds(config: EnvConfig, seeds: Sequence[int], map_pool: int | Non
     return out
 
 
-def _threads() -> tuple[int, int]:
-    import numba
-    import torch
-
-    return torch.get_num_threads(), numba.get_num_threads()
-
-
-def _restore_threads(saved: tuple[int, int]) -> None:
-    import numba
-    import torch
-
-    torch.set_num_threads(saved[0])
-    numba.set_num_threads(saved[1])
-
-
 class PolicyScorer:
     """A `Scorer` that runs ``policy`` (module docstring); ``steps`` counts its environment steps."""
 
@@ -197,12 +183,12 @@ class PolicyScorer:
                          "end_on_collision": self.end_on_collision}
             for i, c in enumerate(configs)
         }
-        saved = _threads() if inline else None
+        saved = current_threads() if inline else None
         try:
             results = run_chunks(score_chunk, tasks, executor=self.executor, workers=self.workers, address=self.address)
         finally:
             if saved is not None:  # in this process: give the training loop its threads back
-                _restore_threads(saved)
+                restore_threads(saved)
         out = []
         for (key, _), config in zip(tasks.items(), configs):
             per = []
