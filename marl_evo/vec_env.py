@@ -29,20 +29,22 @@ paper's protocol and the curricula read). Episode seeds come from one root ``see
 they never coincide with evaluation seeds 0, 1, ...), so a run is reproducible; `get_state` and
 `set_state` capture everything needed to continue a run exactly.
 
-With a ``curriculum`` (`marl_evo.curriculum.Curriculum`), the curriculum decides the config of every
-episode: each slot whose episode ended gets ``curriculum.propose(k)`` (slots in order, after the
-finished episodes went to ``curriculum.observe`` as `EpisodeOutcome`s: config, source, PerfScore and
-its terms, success, collisions, length). The slots' configs and proposal sources are then part of
-`get_state`. Prefetching is off with a curriculum: the config of an upcoming episode is known only
-when it starts (the curriculum may change between the episode that ends and the next), so scenarios
-cannot be drawn ahead honestly. A curriculum that has not had its first ``update`` yet cannot
-propose: the environment then starts no episode (observations are zeros) until `reset` is called.
+With ``slots`` (for a curriculum, `marl_evo.training.slots.CurriculumSlots`), another object decides
+the episode of every slot whose episode ended: the environment calls ``slots.start(sim, envs,
+draw_seeds)`` for their seeds and scenarios (it may set the slots' configs on the simulation) and,
+first, ``slots.finished(sim, ended, episodes)`` with the finished robot episodes (per ended slot:
+success, collisions, length and the PerfScore terms up to the first collision). Its
+``state_dict(sim)`` is part of `get_state` under its ``state_keys`` (checked by ``checked_state``
+and restored by ``load_state``). Prefetching is off then: the config of an upcoming episode is known
+only when it starts, so scenarios cannot be drawn ahead honestly. While ``slots.ready`` is false (a
+curriculum before its first update) the environment starts no episode (observations are zeros) until
+`reset` is called. The environment knows nothing of curricula.
 
 With ``goal = "waypoint"`` the learning agents see the hierarchical navigator's current waypoint in
 their observation's goal slots instead of their goal: a `WaypointNavigator` (the one that ``wp+SPEC``
 builds at evaluation, with the observation kind and sensors of this batch) plans on every episode's map,
 replans as it does at evaluation and builds the observations, every step for every environment.
-Rewards, episode ends, the logged episodes and the curriculum's outcomes stay those of the real goal. A
+Rewards, episode ends, the logged episodes and the finished episodes the slots object sees stay those of the real goal. A
 policy trained so is evaluated as ``wp+RUN_DIR`` or ``wp+policies/NAME.pt``: it is then shown the same
 waypoints. The navigator's plans and standing tracker are part of `get_state`, so such a run resumes
 exactly too. The default ``goal = "goal"`` changes nothing.
@@ -62,9 +64,8 @@ from marl_evo.config import EnvConfig
 from marl_evo.controllers.action_codes import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
-from marl_evo.world.placement import PlacementError, new_goal
+from marl_evo.world.placement import new_goal
 from marl_evo.world.prefetch import ScenarioPrefetcher
-from marl_evo.world.scenario import build_scenario
 from marl_evo.world.state import ROBOT
 
 __all__ = ["GOAL_KINDS", "LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
@@ -75,8 +76,6 @@ FIRST_COLLISION_TERMS = ("first_goal", "first_wall", "first_pedestrian")
 """Accumulators of the PerfScore terms up to and including the step of the robot's first collision."""
 SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
-PLACEMENT_TRIES = 20
-"""Seeds tried for a curriculum's config whose agents cannot be placed apart before the error is raised."""
 GOAL_KINDS = ("goal", "waypoint")
 """What the learning agents' observations hold as their goal: the goal itself, or the hierarchical
 navigator's waypoint (as ``wp+SPEC`` shows a policy at evaluation)."""
@@ -98,8 +97,6 @@ _SIM_BOOKKEEPING = ("has_goal", "prev_goal_distance", "in_wall_contact", "in_ove
 _STATE_KEYS = frozenset(
     ("world", "sim", "episode_seeds", "respawns", "acc", "episode_length_buf", "seed_rng", "upcoming_seeds", "cfg")
 )
-_CURRICULUM_KEYS = frozenset(("configs", "sources"))
-"""Extra state keys with a curriculum: each slot's config (``EnvConfig.to_dict``) and proposal source."""
 _NAVIGATOR_KEYS = frozenset(("navigator", "observation"))
 """Extra state keys with ``goal = "waypoint"``: the navigator's plans and trackers, and the observation
 they gave (observing again would advance them)."""
@@ -138,11 +135,12 @@ class CrowdVecEnv(VecEnv):
         device: where the returned tensors live (the simulation runs on the CPU).
         prefetch: draw the next episodes' scenarios ahead in a worker process
             (`marl_evo.world.prefetch`); needs a map pool and one config for every environment (else
-            it is off, and off with a curriculum). It changes no episode, only where the scenarios are drawn.
-        curriculum: decides each episode's config and sees every finished robot episode (module
-            docstring); ``config`` then gives the batch's fixed parameters (sensors, time limit) and
-            the configs until the first `reset`. Not with ``learn_pedestrians`` (the number of
-            learning agents would change with the pedestrian number).
+            it is off, and off with ``slots``). It changes no episode, only where the scenarios are drawn.
+        slots: decides each slot's next episode and sees every finished robot episode (module
+            docstring; `marl_evo.training.slots.CurriculumSlots` for a curriculum); ``config`` then gives
+            the batch's fixed parameters (sensors, time limit) and the configs until the first `reset`.
+            Not with ``learn_pedestrians`` (the number of learning agents would change with the
+            pedestrian number).
         goal: "goal" (the default) or "waypoint": the learning agents' observations hold the
             hierarchical navigator's waypoint as their goal (module docstring).
     """
@@ -159,7 +157,7 @@ class CrowdVecEnv(VecEnv):
         map_pool: int | None = 64,
         device: str = "cpu",
         prefetch: bool = False,
-        curriculum: Any = None,
+        slots: Any = None,
         goal: str = "goal",
     ) -> None:
         if goal not in GOAL_KINDS:
@@ -178,10 +176,10 @@ class CrowdVecEnv(VecEnv):
                 "learn_pedestrians needs the same pedestrian_number in every config (agents never leave the "
                 f"batch); got {sorted({c.pedestrian_number for c in configs})}"
             )
-        if curriculum is not None and learn_pedestrians:
+        if slots is not None and learn_pedestrians:
             raise ValueError("learn_pedestrians cannot be used with a curriculum: the curriculum sets "
                              "pedestrian_number, and learning agents never leave the batch")
-        self.curriculum = curriculum
+        self.slots = slots
         self.observation = observation
         self.actions = actions
         self.learn_pedestrians = bool(learn_pedestrians)
@@ -207,8 +205,8 @@ class CrowdVecEnv(VecEnv):
             "map_pool": map_pool,
             "seed": self.seed,
         }
-        if curriculum is not None:
-            self.cfg["curriculum"] = str(curriculum.name)
+        if slots is not None:
+            self.cfg["curriculum"] = str(slots.name)
         self.goal = goal
         self.navigator = self._waypoint_navigator() if goal == "waypoint" else None
         """The `WaypointNavigator` whose waypoints the observations hold (None with ``goal = "goal"``)."""
@@ -220,19 +218,17 @@ class CrowdVecEnv(VecEnv):
         self._upcoming: list[int] = []  # seeds drawn from the stream, not yet used
         self._prefetcher = (
             ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK)
-            if prefetch and map_pool and len(set(configs)) == 1 and curriculum is None else None
+            if prefetch and map_pool and len(set(configs)) == 1 and slots is None else None
         )
-        self._sources: list[int | None] = [None] * e  # who proposed each slot's config (a curriculum's id)
-        self.placement_redraws = 0  # curriculum episodes drawn again because their agents could not be placed
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
         self._acc = {k: np.zeros(e) for k in ("goal", "wall", "pedestrian", "progress", "collision", "collisions",
                                               *FIRST_COLLISION_TERMS)}
-        self._started = curriculum is None or curriculum.updates > 0
+        self._started = slots is None or slots.ready
         if self._started:
             self.reset()
-        else:  # the curriculum proposes only after its first update: no episode until reset()
+        else:  # a curriculum proposes only after its first update: no episode until reset()
             t = torch.zeros(self.num_envs, self.num_obs, dtype=torch.float32, device=device)
             self._obs = TensorDict({"policy": t, "critic": t.clone()}, batch_size=[self.num_envs], device=device)
 
@@ -284,8 +280,8 @@ class CrowdVecEnv(VecEnv):
         return self._obs
 
     def _reset_envs(self, envs: np.ndarray) -> None:
-        if self.curriculum is not None:
-            seeds, scenarios = self._curriculum_scenarios(envs)
+        if self.slots is not None:
+            seeds, scenarios = self.slots.start(self.sim, envs, self._draw_seeds)
         else:
             seeds = self._draw_seeds(len(envs))
             scenarios = None
@@ -300,29 +296,6 @@ class CrowdVecEnv(VecEnv):
             acc[envs] = 0.0
         rows = np.isin(self._env_index, envs)
         self.episode_length_buf[torch.from_numpy(rows).to(self.device)] = 0
-
-    def _curriculum_scenarios(self, envs: np.ndarray) -> tuple[list[int], list[Any]]:
-        """The next episodes of slots ``envs`` from the curriculum's proposals (in slot order). An episode
-        whose agents cannot be placed apart (a crowded small room: `PlacementError`, for some seeds of
-        such a config) is drawn again for the same config with the stream's next seed, up to
-        `PLACEMENT_TRIES` times; ``placement_redraws`` counts them."""
-        proposals = self.curriculum.propose(len(envs))
-        seeds = self._draw_seeds(len(envs))
-        scenarios = []
-        for j, (env, proposal) in enumerate(zip(envs, proposals)):
-            self.sim.set_config(int(env), proposal.config)
-            self._sources[int(env)] = proposal.source
-            for attempt in range(PLACEMENT_TRIES):
-                try:
-                    scenarios.append(build_scenario(proposal.config, seeds[j], map_pool=self.sim.map_pool,
-                                                    pedestrian_controller=self.sim.pedestrian_controller))
-                    break
-                except PlacementError:
-                    if attempt == PLACEMENT_TRIES - 1:
-                        raise
-                    seeds[j] = self._draw_seeds(1)[0]
-                    self.placement_redraws += 1
-        return seeds, scenarios
 
     def _respawn(self, env: int, agent: int) -> None:
         """A new goal for a learning pedestrian that finished while its robot goes on: 8-10 m away like its
@@ -344,7 +317,7 @@ class CrowdVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> TensorDict:
-        """Start new episodes everywhere (fresh seeds from the stream; configs from the curriculum, if any)."""
+        """Start new episodes everywhere (fresh seeds from the stream; configs from the slots object, if any)."""
         self._started = True
         self._reset_envs(np.arange(self.sim.num_envs))
         return self._observe()
@@ -397,8 +370,13 @@ class CrowdVecEnv(VecEnv):
                 "Episode/term_collision": self._acc["collision"][ended],
             }
             log = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in values.items()}
-            if self.curriculum is not None:
-                self.curriculum.observe(self._outcomes(ended, values))
+            if self.slots is not None:
+                self.slots.finished(self.sim, ended, {
+                    "success": values["Episode/success"], "collisions": self._acc["collisions"][ended],
+                    "length": values["Episode/length"],
+                    **{term: self._acc[name][ended] for name, term in zip(FIRST_COLLISION_TERMS,
+                                                                          ("goal", "wall", "pedestrian"))},
+                })
         if self.learn_pedestrians:
             respawn = np.flatnonzero(result.terminated[e_idx, i_idx] & (i_idx != ROBOT) & ~np.isin(e_idx, ended))
             for k in respawn:
@@ -412,24 +390,6 @@ class CrowdVecEnv(VecEnv):
         dones = torch.from_numpy(terminated | truncated).to(self.device)
         time_outs = torch.from_numpy(truncated & ~terminated).to(self.device)
         return obs, rewards, dones, {"time_outs": time_outs, "log": log}
-
-    def _outcomes(self, ended: np.ndarray, values: dict[str, Any]) -> list[Any]:
-        """The finished robot episodes of slots ``ended`` as the curriculum sees them. Their PerfScore is the
-        paper's episode PerfScore, summed up to the first collision (as the scoring episodes end there),
-        also when training lets episodes go on after collisions: the gate and the fitness read it."""
-        from marl_evo.curriculum.base import EpisodeOutcome
-
-        goal, wall, ped = (self._acc[name][ended] for name in FIRST_COLLISION_TERMS)
-        return [
-            EpisodeOutcome(
-                config=self.sim.configs[int(env)], source=self._sources[int(env)],
-                perfscore=float(goal[j] + wall[j] + ped[j]), goal_term=float(goal[j]), wall_term=float(wall[j]),
-                pedestrian_term=float(ped[j]),
-                success=bool(values["Episode/success"][j]), collisions=int(self._acc["collisions"][env]),
-                length=int(values["Episode/length"][j]),
-            )
-            for j, env in enumerate(ended)
-        ]
 
     # ------------------------------------------------------------------ exact resume
     def get_state(self) -> dict[str, Any]:
@@ -450,9 +410,8 @@ class CrowdVecEnv(VecEnv):
             "upcoming_seeds": np.asarray(self._upcoming, np.int64),
             "cfg": dict(self.cfg),
         }
-        if self.curriculum is not None:
-            state["configs"] = [c.to_dict() for c in sim.configs]
-            state["sources"] = list(self._sources)
+        if self.slots is not None:
+            state.update(self.slots.state_dict(sim))
         if self.navigator is not None:
             state["navigator"] = self.navigator.state_dict()
             state["observation"] = self._obs["policy"].cpu().numpy().copy()
@@ -462,7 +421,7 @@ class CrowdVecEnv(VecEnv):
         """Restore `get_state` (of an environment built with the same arguments). A state of another
         layout (missing or unknown keys, arrays of another dtype or number of environments) is refused
         with a ValueError naming the key, before anything changes but the episodes' scenarios."""
-        keys = (_STATE_KEYS | (_CURRICULUM_KEYS if self.curriculum is not None else frozenset())
+        keys = (_STATE_KEYS | (self.slots.state_keys if self.slots is not None else frozenset())
                 | (_NAVIGATOR_KEYS if self.navigator is not None else frozenset()))
         if not isinstance(state, dict) or set(state) != keys:
             got = sorted(state) if isinstance(state, dict) else type(state).__name__
@@ -496,17 +455,15 @@ class CrowdVecEnv(VecEnv):
         except (TypeError, ValueError, KeyError) as exc:
             kind = type(self._seed_rng.bit_generator).__name__
             raise ValueError(f"environment state: seed_rng is not a {kind} state: {exc}") from exc
-        if self.curriculum is not None:
-            configs, sources = self._checked_slots(state["configs"], state["sources"])
-            for env, config in enumerate(configs):
-                self.sim.set_config(env, config)
-            self._sources = sources
+        slots = self.slots.checked_state(state, e) if self.slots is not None else None
+        if slots is not None:
+            self.slots.load_state(self.sim, slots)
         self.sim.reset(per_env["episode_seeds"].tolist())  # the same scenarios (maps, plans) as when saved
         for k, v in world.items():
             setattr(self.sim.state, k, v)
         for k, v in book.items():
             setattr(self.sim, k, v)
-        if self.curriculum is not None:
+        if self.slots is not None:
             self._fit_agent_columns()
         self._started = True
         self.episode_seeds = per_env["episode_seeds"]
@@ -522,19 +479,6 @@ class CrowdVecEnv(VecEnv):
             self._obs = TensorDict({"policy": t, "critic": t}, batch_size=[self.num_envs], device=self.device)
         else:
             self._observe()
-
-    def _checked_slots(self, configs: Any, sources: Any) -> tuple[list[EnvConfig], list[int | None]]:
-        """The saved slot configs and sources, checked (one per environment, valid configs)."""
-        e = self.sim.num_envs
-        if not isinstance(configs, list) or len(configs) != e:
-            raise ValueError(f"environment state: configs must be a list of {e} config tables")
-        if (not isinstance(sources, list) or len(sources) != e
-                or any(s is not None and (isinstance(s, bool) or not isinstance(s, int)) for s in sources)):
-            raise ValueError(f"environment state: sources must be a list of {e} integers or None")
-        try:
-            return [EnvConfig.from_dict(c) for c in configs], list(sources)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"environment state: configs: {exc}") from exc
 
     def _fit_agent_columns(self) -> None:
         """After a restore with a curriculum: the simulation's per-agent controller table as wide as the

@@ -86,12 +86,21 @@ def test_load_rows_time_training_alone_and_beside_busy_loops(monkeypatch):
         spinning.append(len(busy))
         return 0.2 if busy else 0.1
     monkeypatch.setattr(load, "_time_learn", fake_learn)
+
+    def fake_curriculum_run(curriculum, env, num_envs, steps, iterations):
+        busy = [p for p in __import__("multiprocessing").active_children() if p.is_alive()]
+        spinning.append(len(busy))
+        assert curriculum.endswith("population.toml")
+        return {"elapsed": 0.3 if busy else 0.1, "samples": num_envs * steps * iterations}
+    monkeypatch.setattr(load, "_curriculum_run", fake_curriculum_run)
     rows = load.rows(quick=True)
     cores = __import__("os").cpu_count()
-    assert spinning == [0, cores]  # alone, then beside one busy loop per core
-    assert [unit for _, _, unit in rows] == ["samples/s", "samples/s", "x"]
-    alone, beside, slowdown = (value for _, value, _ in rows)
+    assert spinning == [0, cores, 0, cores]  # alone, then beside one busy loop per core; PPO, then the curriculum
+    assert [unit for _, _, unit in rows] == ["samples/s", "samples/s", "x"] * 2
+    alone, beside, slowdown, c_alone, c_beside, c_slowdown = (value for _, value, _ in rows)
     assert abs(alone / beside - 2.0) < 1e-9 and abs(slowdown - 2.0) < 1e-9
+    assert abs(c_alone / c_beside - 3.0) < 1e-9 and abs(c_slowdown - 3.0) < 1e-9
+    assert "population curriculum" in rows[3][0]
     with load.BusyLoops(1) as hogs:  # the loops stop when the block ends
         assert all(p.is_alive() for p in hogs.procs)
     assert not any(p.is_alive() for p in hogs.procs)

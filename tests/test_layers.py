@@ -75,10 +75,7 @@ PLACES = {
 
 # Arrows up that remain, as (importer, imported) with the reason each is tolerated for now; the test
 # fails on any other, and on an entry here that no longer exists.
-KNOWN_UPWARD: dict[tuple[str, str], str] = {
-    ("marl_evo.vec_env", "marl_evo.curriculum.base"):
-        "the training env reports finished episodes as the curriculum's EpisodeOutcome record",
-}
+KNOWN_UPWARD: dict[tuple[str, str], str] = {}
 
 
 def _modules() -> dict[str, Path]:

@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from marl_evo.config import EnvConfig, paper_ranges
+from marl_evo.controllers.action_codes import decode_actions
 from marl_evo.policies.registry import NavigatorPolicy, RobotPolicy
-from marl_evo.policies.rsl_models import decode_actions
 from marl_evo.sensors.observation import observe
 from marl_evo.simulation import CrowdSimulation
+from marl_evo.training.slots import CurriculumSlots
 from marl_evo.vec_env import GOAL_KINDS, CrowdVecEnv
 
 ROOMS = paper_ranges().base.replace(
@@ -125,7 +126,7 @@ def test_curriculum_episodes_plan_on_their_own_maps():
     """With a curriculum the slots' configs (maps) change per episode; every new episode's waypoints are
     those wp+ shows on that episode's config and seed."""
     cur, base = _uniform(1.0)
-    env = CrowdVecEnv(base, 2, seed=6, map_pool=2, curriculum=cur, goal="waypoint")
+    env = CrowdVecEnv(base, 2, seed=6, map_pool=2, slots=CurriculumSlots(cur), goal="waypoint")
     gen = torch.Generator().manual_seed(2)
     episodes: dict[tuple[int, int], dict] = {}  # (slot, seed) -> config, observations, actions
 
@@ -162,7 +163,7 @@ def test_waypoint_env_resumes_exactly(curriculum):
     def make():
         if curriculum:
             cur, base = _uniform(2.0, seed=4)
-            return CrowdVecEnv(base, 3, seed=8, map_pool=2, curriculum=cur, goal="waypoint"), cur
+            return CrowdVecEnv(base, 3, seed=8, map_pool=2, slots=CurriculumSlots(cur), goal="waypoint"), cur
         return CrowdVecEnv(ROOMS.replace(time_limit=3.0), 3, seed=8, map_pool=2, goal="waypoint"), None
 
     env, cur = make()

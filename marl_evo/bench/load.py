@@ -6,6 +6,9 @@ worker process, one torch and one numba thread) alone and beside ``cores`` busy 
 only spin), alternating so that both see the same machine. With the run's main loop and its prefetch
 worker as two runnable processes beside ``cores`` spinning ones, a fair share of the cores would slow
 it by about (2 + cores) / cores (2x on 2 cores); the rows give the measured slowdown beside that figure.
+The same for a short training run of the population curriculum (paper ranges, scenarios drawn in the
+loop, the curriculum's updates and scoring in this process, as in the demo): one runnable process
+beside ``cores`` spinning ones, a fair share (1 + cores) / cores.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import time
 
 import torch
 
-from marl_evo.bench.learning import _runner, _time_learn
+from marl_evo.bench.learning import _curriculum_run, _runner, _time_learn
 
 Row = tuple[str, float, str]
 
@@ -69,8 +72,35 @@ def rows(quick: bool = False) -> list[Row]:
         runner.env.close()
     a, b = 1 / min(alone), 1 / min(beside)
     fair = (2 + cores) / cores
-    return [
+    out = [
         (f"PPO end to end, {num_envs} envs x {steps} steps, alone", a, "samples/s"),
+        (f"the same beside {cores} busy loop(s)", b, "samples/s"),
+        (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", a / b, "x"),
+    ]
+    return out + curriculum_rows(quick, cores)
+
+
+def curriculum_rows(quick: bool = False, cores: int | None = None) -> list[Row]:
+    """A population-curriculum training run alone and beside ``cores`` busy loops (module docstring)."""
+    from pathlib import Path
+
+    from marl_evo.config import paper_ranges
+
+    cores = cores or os.cpu_count() or 1
+    population = str(Path(__file__).resolve().parents[2] / "curricula" / "population.toml")
+    env = paper_ranges().base.to_dict()
+    num_envs, steps, iterations = (16, 16, 2) if quick else (64, 32, 4)
+    alone, beside = [], []
+    for _ in range(1 if quick else 2):  # alternating: both see the same machine
+        r = _curriculum_run(population, env, num_envs, steps, iterations)
+        alone.append(r["elapsed"] / r["samples"])
+        with BusyLoops(cores):
+            r = _curriculum_run(population, env, num_envs, steps, iterations)
+            beside.append(r["elapsed"] / r["samples"])
+    a, b = 1 / min(alone), 1 / min(beside)
+    fair = (1 + cores) / cores
+    return [
+        (f"PPO with the population curriculum, {num_envs} envs x {steps} steps, alone", a, "samples/s"),
         (f"the same beside {cores} busy loop(s)", b, "samples/s"),
         (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", a / b, "x"),
     ]

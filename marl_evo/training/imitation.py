@@ -149,6 +149,7 @@ def _imitation_env(config: Mapping[str, Any], round_index: int) -> Any:
     so a resumed phase draws the same episodes as an uninterrupted one."""
     seed = np.random.SeedSequence([int(config["seed"]), SEED_SALT, int(round_index)])
     from marl_evo.config import EnvConfig
+    from marl_evo.training.slots import CurriculumSlots
     from marl_evo.vec_env import CrowdVecEnv
 
     curriculum = None
@@ -162,7 +163,8 @@ def _imitation_env(config: Mapping[str, Any], round_index: int) -> Any:
     env = CrowdVecEnv(
         EnvConfig.from_dict(config["env"]), config["num_envs"], seed=int(seed.generate_state(1)[0]),
         observation=config["observation"], actions=config["actions"], learn_pedestrians=False,
-        map_pool=config["map_pool"] or None, prefetch=False, curriculum=curriculum, goal=config.get("goal", "goal"),
+        map_pool=config["map_pool"] or None, prefetch=False, goal=config.get("goal", "goal"),
+        slots=None if curriculum is None else CurriculumSlots(curriculum),
     )
     if curriculum is not None:
         env.reset()

@@ -46,7 +46,8 @@ class _BudgetReached(Exception):
 
 
 def build_env(config: Mapping[str, Any], curriculum: Any = None):
-    """The training environment of a resolved config (its slots' configs from ``curriculum``, if any)."""
+    """The training environment of a resolved config (its slots' episodes from ``curriculum``, if any)."""
+    from marl_evo.training.slots import CurriculumSlots
     from marl_evo.vec_env import CrowdVecEnv
 
     return CrowdVecEnv(
@@ -58,7 +59,7 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
         learn_pedestrians=config["learn_pedestrians"],
         map_pool=config["map_pool"] or None,
         prefetch=config.get("prefetch", False),
-        curriculum=curriculum,
+        slots=None if curriculum is None else CurriculumSlots(curriculum),
         goal=config.get("goal", "goal"),
     )
 
