@@ -280,7 +280,7 @@ def _run_pool(fn, tasks, pending, finish, workers, retries, start_method) -> Non
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _import_ray():
+def import_ray():
     try:
         import ray
     except ImportError:
@@ -291,7 +291,7 @@ def _import_ray():
 
 
 def _run_ray(fn, tasks, pending, finish, workers, address, retries) -> None:
-    ray = _import_ray()
+    ray = import_ray()
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}

@@ -161,6 +161,19 @@ class CrowdSimulation:
                 new[:, : old.shape[1]] = old
                 setattr(self, attr, new)
 
+    def fit_agent_columns(self) -> None:
+        """After the world state was replaced (a restored checkpoint whose slots' configs differ in
+        pedestrian number): the per-agent controller table as wide as the world, which may be wider or
+        narrower than the one the configs alone would build; the extra columns hold no agent."""
+        n = self.state.num_agents
+        ids = self._controller_id
+        if ids.shape[1] > n:
+            if (ids[:, n:] != -2).any():
+                raise ValueError("environment state: the saved world has fewer agent columns than its episodes need")
+            self._controller_id = ids[:, :n].copy()
+        else:
+            self._grow_bookkeeping()
+
     def reset(
         self,
         seeds: Sequence[int],

@@ -464,7 +464,7 @@ class CrowdVecEnv(VecEnv):
         for k, v in book.items():
             setattr(self.sim, k, v)
         if self.slots is not None:
-            self._fit_agent_columns()
+            self.sim.fit_agent_columns()
         self._started = True
         self.episode_seeds = per_env["episode_seeds"]
         self._respawns = per_env["respawns"]
@@ -479,19 +479,6 @@ class CrowdVecEnv(VecEnv):
             self._obs = TensorDict({"policy": t, "critic": t}, batch_size=[self.num_envs], device=self.device)
         else:
             self._observe()
-
-    def _fit_agent_columns(self) -> None:
-        """After a restore with a curriculum: the simulation's per-agent controller table as wide as the
-        restored world (slots' configs differ in pedestrian number, so the saved world may be wider or
-        narrower than the one the restored configs alone would build; the extra columns hold no agent)."""
-        n = self.sim.state.num_agents
-        ids = self.sim._controller_id
-        if ids.shape[1] > n:
-            if (ids[:, n:] != -2).any():
-                raise ValueError("environment state: the saved world has fewer agent columns than its episodes need")
-            self.sim._controller_id = ids[:, :n].copy()
-        else:
-            self.sim._grow_bookkeeping()
 
     @property
     def prefetcher(self) -> ScenarioPrefetcher | None:

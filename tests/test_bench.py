@@ -80,19 +80,19 @@ def test_load_rows_time_training_alone_and_beside_busy_loops(monkeypatch):
                 pass
 
     spinning = []
-    monkeypatch.setattr(load, "_runner", lambda *a, **k: FakeRunner())
+    monkeypatch.setattr(load, "ppo_runner", lambda *a, **k: FakeRunner())
     def fake_learn(runner, iterations):
         busy = [p for p in __import__("multiprocessing").active_children() if p.is_alive()]
         spinning.append(len(busy))
         return 0.2 if busy else 0.1
-    monkeypatch.setattr(load, "_time_learn", fake_learn)
+    monkeypatch.setattr(load, "time_learn", fake_learn)
 
     def fake_curriculum_run(curriculum, env, num_envs, steps, iterations):
         busy = [p for p in __import__("multiprocessing").active_children() if p.is_alive()]
         spinning.append(len(busy))
         assert curriculum.endswith("population.toml")
         return {"elapsed": 0.3 if busy else 0.1, "samples": num_envs * steps * iterations}
-    monkeypatch.setattr(load, "_curriculum_run", fake_curriculum_run)
+    monkeypatch.setattr(load, "curriculum_run", fake_curriculum_run)
     rows = load.rows(quick=True)
     cores = __import__("os").cpu_count()
     assert spinning == [0, cores, 0, cores]  # alone, then beside one busy loop per core; PPO, then the curriculum

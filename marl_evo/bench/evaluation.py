@@ -48,12 +48,12 @@ def training_range_configs(n: int, seed: int = 0):
 def episodes_per_second(spec: str, episodes_per_config: int, configs: int, num_envs: int = 128,
                         end_on_collision: bool = True) -> tuple[float, int]:
     """(episodes/s, episodes measured) over ``configs`` configs drawn from the training ranges."""
-    from marl_evo.evaluation.plan import _policy
+    from marl_evo.evaluation.plan import cached_policy
     from marl_evo.evaluation.rollout import limit_threads, run_seeds
 
     limit_threads(1)
     cfgs = training_range_configs(configs)
-    policy = _policy(spec, cfgs[0])
+    policy = cached_policy(spec, cfgs[0])
     run_seeds(cfgs[0], policy, list(range(4)), num_envs=4, map_indices=[0, 1, 2, 3])  # warm-up
     total = 0
     t0 = time.perf_counter()

@@ -46,7 +46,7 @@ ARENA = EnvConfig(
 )
 
 
-def _runner(num_envs: int, steps: int, observation: str = "full", actions: str = "continuous", checkpoint=None,
+def ppo_runner(num_envs: int, steps: int, observation: str = "full", actions: str = "continuous", checkpoint=None,
             prefetch: bool = True):
     from rsl_rl.runners import OnPolicyRunner
 
@@ -70,7 +70,7 @@ def _runner(num_envs: int, steps: int, observation: str = "full", actions: str =
     return runner
 
 
-def _time_learn(runner, iterations: int) -> float:
+def time_learn(runner, iterations: int) -> float:
     with contextlib.redirect_stdout(io.StringIO()):
         runner.learn(1)  # warm-up: map building, first allocations
         if runner.env.prefetcher is not None:  # and the worker started (in a long run it is ahead all along)
@@ -114,7 +114,7 @@ class _Timed:
         self.fn.set_policy(policy)
 
 
-def _curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int, iterations: int) -> dict:
+def curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int, iterations: int) -> dict:
     """One timed run of the training loop (a warm-up iteration first, the curriculum's first update
     before it); the seconds of the timed iterations, the curriculum's own and the scoring ones."""
     import tempfile
@@ -186,17 +186,17 @@ def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = N
     steps = steps or (16 if quick else 32)
     iterations = iterations or (2 if quick else 5)
     size = f"{num_envs} envs x {steps} steps"
-    plain = _curriculum_run(None, plain_env, num_envs, steps, iterations)
+    plain = curriculum_run(None, plain_env, num_envs, steps, iterations)
     plain_rate = plain["samples"] / plain["elapsed"]
     out: list[Row] = [(f"PPO end to end, paper ranges' moderate config, no curriculum, {size}, scenarios in the loop",
                        plain_rate, "samples/s")]
     for name, path in curricula.items():
-        r = _curriculum_run(path, fixed, num_envs, steps, iterations)
+        r = curriculum_run(path, fixed, num_envs, steps, iterations)
         rate = r["samples"] / r["elapsed"]
         versus = f"{rate / plain_rate:.0%} of plain on the moderate config"
         if len(r["configs"]) == 1:  # one config throughout (fixed_hardest; ECT's first stage): plain on it too
             config = next(iter(r["configs"]))
-            same = _curriculum_run(None, {**fixed, **config.variables()}, num_envs, steps, iterations)
+            same = curriculum_run(None, {**fixed, **config.variables()}, num_envs, steps, iterations)
             same_rate = same["samples"] / same["elapsed"]
             out.append((f"PPO end to end, no curriculum, {name}'s one config, {size}", same_rate, "samples/s"))
             versus = f"{rate / same_rate:.0%} of plain on the same config"
@@ -285,7 +285,7 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
     try:
         for _ in range(2 if quick else 3):  # alternating: both see the same machine load
             for share, runner in runners.items():
-                e2e[share].append(_time_learn(runner, iterations) / (iterations * batch))
+                e2e[share].append(time_learn(runner, iterations) / (iterations * batch))
                 learner[share].append(_time_update(runner, 1 if quick else 3) / batch)
     finally:
         for runner in runners.values():
@@ -307,9 +307,9 @@ def rows(quick: bool = False) -> list[Row]:
     per_sample = {}
     for prefetch in (True, False):
         torch.manual_seed(0)
-        runner = _runner(num_envs, steps, prefetch=prefetch)
+        runner = ppo_runner(num_envs, steps, prefetch=prefetch)
         try:
-            elapsed = _time_learn(runner, iterations)
+            elapsed = time_learn(runner, iterations)
             if not prefetch:
                 update = _time_update(runner, 2 if quick else 5)
         finally:

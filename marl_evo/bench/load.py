@@ -19,7 +19,7 @@ import time
 
 import torch
 
-from marl_evo.bench.learning import _curriculum_run, _runner, _time_learn
+from marl_evo.bench.learning import curriculum_run, ppo_runner, time_learn
 
 Row = tuple[str, float, str]
 
@@ -61,13 +61,13 @@ def rows(quick: bool = False) -> list[Row]:
     iterations = 1 if quick else 4
     batch = num_envs * steps
     torch.manual_seed(0)
-    runner = _runner(num_envs, steps, prefetch=True)
+    runner = ppo_runner(num_envs, steps, prefetch=True)
     alone, beside = [], []
     try:
         for _ in range(1 if quick else 2):  # alternating: both see the same machine
-            alone.append(_time_learn(runner, iterations) / (iterations * batch))
+            alone.append(time_learn(runner, iterations) / (iterations * batch))
             with BusyLoops(cores):
-                beside.append(_time_learn(runner, iterations) / (iterations * batch))
+                beside.append(time_learn(runner, iterations) / (iterations * batch))
     finally:
         runner.env.close()
     a, b = 1 / min(alone), 1 / min(beside)
@@ -92,10 +92,10 @@ def curriculum_rows(quick: bool = False, cores: int | None = None) -> list[Row]:
     num_envs, steps, iterations = (16, 16, 2) if quick else (64, 32, 4)
     alone, beside = [], []
     for _ in range(1 if quick else 2):  # alternating: both see the same machine
-        r = _curriculum_run(population, env, num_envs, steps, iterations)
+        r = curriculum_run(population, env, num_envs, steps, iterations)
         alone.append(r["elapsed"] / r["samples"])
         with BusyLoops(cores):
-            r = _curriculum_run(population, env, num_envs, steps, iterations)
+            r = curriculum_run(population, env, num_envs, steps, iterations)
             beside.append(r["elapsed"] / r["samples"])
     a, b = 1 / min(alone), 1 / min(beside)
     fair = (1 + cores) / cores

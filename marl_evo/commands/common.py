@@ -30,9 +30,9 @@ def check_executor_arguments(args: argparse.Namespace) -> None:
     if args.address and args.executor != "ray":
         raise ValueError("--address is for --executor ray")
     if args.executor == "ray":
-        from marl_evo.executors import _import_ray
+        from marl_evo.executors import import_ray
 
-        _import_ray()  # a clear error now, before any work, if Ray is not installed
+        import_ray()  # a clear error now, before any work, if Ray is not installed
 
 
 def split_specs(text: str | None) -> list[str]:

@@ -159,7 +159,7 @@ def make_chunks(points: Sequence[EvalPoint], protocol: Protocol) -> dict[str, di
 
 
 @lru_cache(maxsize=16)
-def _policy(spec: str, config: EnvConfig) -> RobotPolicy:
+def cached_policy(spec: str, config: EnvConfig) -> RobotPolicy:
     """The policy of ``spec`` for episodes of ``config`` (its sensors, and its sensing: noise and
     velocity estimates wrap the policy)."""
     return load(spec, config)
@@ -173,10 +173,10 @@ def run_chunk(task: Mapping[str, Any]) -> dict[str, Any]:
     machine made evaluation several times slower."""
     limit_threads(1)
     config = EnvConfig.from_dict(task["config"])
-    robot = _policy(task["robot"], config)
+    robot = cached_policy(task["robot"], config)
     peds = None
     if task["pedestrians"] is not None:
-        peds = _policy(task["pedestrians"], config)
+        peds = cached_policy(task["pedestrians"], config)
     records = run_seeds(
         config, robot, task["seeds"], map_indices=task["maps"], pedestrian_policy=peds,
         num_envs=task["num_envs"], map_pool=task["map_pool"], end_on_collision=task["end_on_collision"],

@@ -323,7 +323,7 @@ def run_sensitivity(
 
 
 # ------------------------------------------------------------------------------------------ reports
-def _fmt(v: float, digits: int = 3) -> str:
+def format_number(v: float, digits: int = 3) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
     if isinstance(v, float) and math.isinf(v):
@@ -364,9 +364,9 @@ def to_markdown(result: SensitivityResult, paper: bool | None = None) -> str:
         v = result[name]
         row = (
             f"| {rank} | {name} | {_value(v.easiest.value)} | {_value(v.hardest.value)} | "
-            f"{_fmt(v.easiest.perfscore)} [{_fmt(v.easiest.perfscore_low)}, {_fmt(v.easiest.perfscore_high)}] | "
-            f"{_fmt(v.hardest.perfscore)} [{_fmt(v.hardest.perfscore_low)}, {_fmt(v.hardest.perfscore_high)}] | "
-            f"{_fmt(v.difference)} [{_fmt(v.difference_low)}, {_fmt(v.difference_high)}] | {_fmt(absd)} |"
+            f"{format_number(v.easiest.perfscore)} [{format_number(v.easiest.perfscore_low)}, {format_number(v.easiest.perfscore_high)}] | "
+            f"{format_number(v.hardest.perfscore)} [{format_number(v.hardest.perfscore_low)}, {format_number(v.hardest.perfscore_high)}] | "
+            f"{format_number(v.difference)} [{format_number(v.difference_low)}, {format_number(v.difference_high)}] | {format_number(absd)} |"
         )
         if paper:
             row += f" {PAPER_RANKING[name]:.4f} | {paper_rank[name]} |"
@@ -378,10 +378,10 @@ def to_markdown(result: SensitivityResult, paper: bool | None = None) -> str:
                   "| --- | --- | --- | --- | ---: | ---: | ---: |"]
         for v in sweeps:
             vals = ", ".join(_value(x.value) for x in v.sweep)
-            ps = ", ".join(_fmt(x.perfscore) for x in v.sweep)
+            ps = ", ".join(format_number(x.perfscore) for x in v.sweep)
             sr = ", ".join(f"{100 * x.success:.0f}%" for x in v.sweep)
             f = v.fit
-            lines.append(f"| {v.name} | {vals} | {ps} | {sr} | {_fmt(f.slope, 4)} | {_fmt(f.intercept)} | {_fmt(f.r2)} |")
+            lines.append(f"| {v.name} | {vals} | {ps} | {sr} | {format_number(f.slope, 4)} | {format_number(f.intercept)} | {format_number(f.r2)} |")
         if any(math.isinf(x.value) for v in sweeps for x in v.sweep):
             lines += ["", "An infinite level (convexity inf) is placed one step after the largest finite one for the fit."]
     return "\n".join(lines) + "\n"

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from marl_evo.evaluation.report import save_figure
-from marl_evo.evaluation.sensitivity import PAPER_RANKING, SensitivityResult, _fmt
+from marl_evo.evaluation.sensitivity import PAPER_RANKING, SensitivityResult, format_number
 from marl_evo.policies.registry import spec_label
 
 __all__ = ["compare_markdown", "load_result", "plot_comparison"]
@@ -71,13 +71,13 @@ def compare_markdown(results: Sequence[SensitivityResult], labels: Sequence[str]
         for r, rank in zip(results, ranks):
             v = r[name]
             lo, hi = _abs_interval(v.difference, v.difference_low, v.difference_high)
-            gaps.append(f"{_fmt(abs(v.difference))} [{_fmt(lo)}, {_fmt(hi)}] ({rank[name]})")
-            ends.append(f"{_fmt(v.easiest.perfscore)} / {_fmt(v.hardest.perfscore)}")
+            gaps.append(f"{format_number(abs(v.difference))} [{format_number(lo)}, {format_number(hi)}] ({rank[name]})")
+            ends.append(f"{format_number(v.easiest.perfscore)} / {format_number(v.hardest.perfscore)}")
         paper = PAPER_RANKING.get(name, math.nan)
-        lines.append(f"| {name} | " + " | ".join(gaps) + " | " + " | ".join(ends) + f" | {_fmt(paper, 4)} |")
+        lines.append(f"| {name} | " + " | ".join(gaps) + " | " + " | ".join(ends) + f" | {format_number(paper, 4)} |")
     total = [sum(abs(r[name].difference) for name, _ in r.ranking) for r in results]
-    lines += ["", "Sum of the gaps: " + ", ".join(f"{lab} {_fmt(t)}" for lab, t in zip(labels, total))
-              + f" (paper GA3C-CADRL {_fmt(sum(PAPER_RANKING.values()), 4)})."]
+    lines += ["", "Sum of the gaps: " + ", ".join(f"{lab} {format_number(t)}" for lab, t in zip(labels, total))
+              + f" (paper GA3C-CADRL {format_number(sum(PAPER_RANKING.values()), 4)})."]
     return "\n".join(lines) + "\n"
 
 

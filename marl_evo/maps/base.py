@@ -74,7 +74,7 @@ def _ring_edges(coords: np.ndarray) -> np.ndarray:
     return np.concatenate([p, np.roll(p, -1, axis=0)], axis=1)
 
 
-def _polygons(geom: BaseGeometry) -> list[Polygon]:
+def polygons_of(geom: BaseGeometry) -> list[Polygon]:
     if geom.is_empty:
         return []
     if isinstance(geom, Polygon):
@@ -84,7 +84,7 @@ def _polygons(geom: BaseGeometry) -> list[Polygon]:
     if hasattr(geom, "geoms"):
         out: list[Polygon] = []
         for g in geom.geoms:
-            out.extend(_polygons(g))
+            out.extend(polygons_of(g))
         return out
     return []
 
@@ -253,7 +253,7 @@ class Map:
             self._cache["walls"] = walls
         if walls is None:
             edges = []
-            for poly in _polygons(self._free):
+            for poly in polygons_of(self._free):
                 for ring in (poly.exterior, *poly.interiors):
                     edges.append(_ring_edges(np.asarray(ring.coords)))
             walls = np.concatenate(edges, axis=0) if edges else np.zeros((0, 4))
@@ -267,7 +267,7 @@ class Map:
         obstacles = self._cache.get("obstacles")
         if obstacles is None:
             rest = box(*self._bounds).difference(self._free)
-            obstacles = tuple(p for p in _polygons(rest) if p.area > 0.0) if self._walled else ()
+            obstacles = tuple(p for p in polygons_of(rest) if p.area > 0.0) if self._walled else ()
             self._cache["obstacles"] = obstacles
         return obstacles
 
@@ -366,7 +366,7 @@ class Map:
 
     def _rasterise_geometry(self, geom: BaseGeometry, res: float) -> np.ndarray:
         edges = []
-        for poly in _polygons(geom):
+        for poly in polygons_of(geom):
             for ring in (poly.exterior, *poly.interiors):
                 xy = np.asarray(ring.coords)[:, :2]
                 edges.append(np.concatenate([xy[:-1], xy[1:]], axis=1))
@@ -390,7 +390,7 @@ class Map:
             self._cache[key] = geom
         return geom
 
-    def _grid(self) -> dict[str, Any]:
+    def grid_geometry(self) -> dict[str, Any]:
         """The working grid: resolution, origin and shape."""
         grid = self._cache.get("grid")
         if grid is None:
@@ -401,13 +401,14 @@ class Map:
 
     def cell_centres(self, cells: np.ndarray) -> np.ndarray:
         """Centres [n, 2] of grid cells given as (row, col) pairs [n, 2] of the working grid."""
-        g = self._grid()
+        g = self.grid_geometry()
         cells = np.asarray(cells).reshape(-1, 2)
         x0, y0 = g["origin"]
         return np.stack([x0 + (cells[:, 1] + 0.5) * g["res"], y0 + (cells[:, 0] + 0.5) * g["res"]], axis=1)
 
-    def _point_cells(self, points: np.ndarray) -> np.ndarray:
-        g = self._grid()
+    def point_cells(self, points: np.ndarray) -> np.ndarray:
+        """The (row, column) grid cells [N, 2] that hold ``points`` [N, 2] (clipped to the grid)."""
+        g = self.grid_geometry()
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         x0, y0 = g["origin"]
         h, w = g["shape"]
@@ -420,7 +421,7 @@ class Map:
         key = ("mask", round(float(clearance), 9))
         mask = self._cache.get(key)
         if mask is None:
-            g = self._grid()
+            g = self.grid_geometry()
             if clearance <= 0.0:
                 mask = _readonly(~self.occupancy(g["res"])[0])
             else:
@@ -457,7 +458,7 @@ class Map:
         n = int(n)
         if n == 0:
             return np.zeros((0, 2))
-        g = self._grid()
+        g = self.grid_geometry()
         res = g["res"]
         # proposals for the clearance rounded down to a 5 cm step: a superset of the exact region (the
         # exact check below keeps the sampling exact), and a bounded cache for continuous clearances
@@ -512,7 +513,7 @@ class Map:
             index = np.full((h, w), -1, dtype=np.int64)
             cells = np.argwhere(mask)
             index[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
-            res = self._grid()["res"]
+            res = self.grid_geometry()["res"]
             us, vs, ws = [], [], []
 
             def link(a_sl, b_sl, extra, cost):
@@ -553,9 +554,9 @@ class Map:
     def _snap(self, point: np.ndarray, clearance: float) -> int | None:
         """Graph node of the nearest cell (free with clearance) to a point, within a few cells."""
         graph = self._graph(clearance)
-        res = self._grid()["res"]
+        res = self.grid_geometry()["res"]
         h, w = graph["index"].shape
-        r, c = self._point_cells(point)[0]
+        r, c = self.point_cells(point)[0]
         reach = 3
         r0, r1 = max(0, r - reach), min(h, r + reach + 1)
         c0, c1 = max(0, c - reach), min(w, c + reach + 1)

@@ -56,19 +56,19 @@ def draw_map(
     from matplotlib.collections import LineCollection
     from matplotlib.patches import PathPatch, Rectangle
 
-    from marl_evo.maps.base import _polygons
+    from marl_evo.maps.base import polygons_of
 
     x0, y0, x1, y1 = map.bounds
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=OCCUPIED_COLOUR, edgecolor="none", zorder=0))
     ax.add_patch(
-        PathPatch(_polygon_path(_polygons(map.free)), facecolor=FREE_COLOUR, edgecolor="none", zorder=1)
+        PathPatch(_polygon_path(polygons_of(map.free)), facecolor=FREE_COLOUR, edgecolor="none", zorder=1)
     )
     if parts and map.corridors:
         import shapely
 
         halls = shapely.difference(shapely.union_all(map.corridors), shapely.union_all(map.rooms))
         halls = shapely.intersection(halls, map.free)
-        hall_polys = _polygons(halls)
+        hall_polys = polygons_of(halls)
         if hall_polys:
             ax.add_patch(
                 PathPatch(_polygon_path(hall_polys), facecolor=CORRIDOR_COLOUR, edgecolor="none", zorder=1.5)

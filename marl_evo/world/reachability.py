@@ -38,7 +38,7 @@ def robot_can_reach(
     free = world_map.clearance_mask(robot_radius).copy()
     if _cut_nothing(world_map, free, standing, reach):
         return True
-    cells = world_map._point_cells(np.stack([start, goal]))
+    cells = world_map.point_cells(np.stack([start, goal]))
     labels, _ = ndimage.label(_robot_free_cells(world_map, robot_radius, standing, reach))
     a, b = labels[cells[0, 0], cells[0, 1]], labels[cells[1, 0], cells[1, 1]]
     return bool(a > 0 and a == b)
@@ -58,7 +58,7 @@ def robot_path(
     standing = np.asarray(standing, dtype=np.float64).reshape(-1, 2)
     reach = np.asarray(standing_radii, dtype=np.float64) + robot_radius + DISC_MARGIN
     free = _robot_free_cells(world_map, robot_radius, standing, reach)
-    (sr, sc), (gr, gc) = world_map._point_cells(np.stack([start, goal]))
+    (sr, sc), (gr, gc) = world_map.point_cells(np.stack([start, goal]))
     cells = _grid_bfs_path(free, sr, sc, gr, gc)
     return None if len(cells) == 0 else world_map.cell_centres(cells)
 
@@ -105,7 +105,7 @@ def _grid_bfs_path(free, sr, sc, gr, gc):  # pragma: no cover - compiled
 def _disc_window(world_map: Map, shape: tuple[int, int], px: float, py: float, rr: float, pad: int):
     """The working grid's window around a disc (``pad`` cells beyond it) as (rows, cols) slices, and
     which of its cell centres lie inside the disc; None when the window is empty."""
-    g = world_map._grid()
+    g = world_map.grid_geometry()
     res, (x0, y0) = g["res"], g["origin"]
     h, w = shape
     r0, r1 = max(int((py - rr - y0) / res) - pad, 0), min(int((py + rr - y0) / res) + pad + 1, h)

@@ -213,7 +213,7 @@ def test_the_window_shortcut_agrees_with_labelling_the_whole_grid():
             pos, radii = pos[keep], radii[keep]
             reach = radii + config.robot_radius + reachability.DISC_MARGIN
             labels, _ = ndimage.label(reachability._robot_free_cells(world_map, config.robot_radius, pos, reach))
-            (sr, sc), (gr, gc) = world_map._point_cells(np.stack([robot.position, robot.goal]))
+            (sr, sc), (gr, gc) = world_map.point_cells(np.stack([robot.position, robot.goal]))
             truth = bool(labels[sr, sc] > 0 and labels[sr, sc] == labels[gr, gc])
             assert reachability.robot_can_reach(world_map, robot.position, robot.goal, config.robot_radius,
                                                 pos, radii) == truth
