@@ -103,6 +103,47 @@ def train(
     once per sample (`marl_evo.training.features`); the weights are the same either way. ``threads``
     overrides the config's torch and numba threads (not compared when a run resumes).
     """
+    resolved, name = _resolve(config, name, iterations=iterations, threads=threads, curriculum=curriculum)
+    stream = stream or sys.stdout
+    run_dir = _open_run_folder(Path(out) / name, resolved)
+    limit_threads(resolved["threads"])
+    torch.manual_seed(resolved["seed"])
+    course = (CurriculumTraining(resolved, run_dir, executor=executor, workers=workers, address=address)
+              if resolved.get("curriculum") else None)
+    env = build_env(resolved, course.curriculum if course else None)
+    log_file = open(run_dir / "train.log", "a", encoding="utf-8")
+    try:
+        runner = _make_runner(resolved, env, run_dir, log_file, course, cache_features)
+        done = resume(runner, run_dir, stream)
+        imitated = _starting_weights(resolved, runner, run_dir, done, stream, quiet)
+        if course is not None:
+            course.start(runner, env, done)
+            runner.iteration_callbacks.append(course.after_iteration)
+        scoring = _outside_steps(course, imitated)
+        remaining = _remaining_iterations(resolved, done, scoring)
+        if remaining > 0:
+            progress = Progress(runner, log_file, stream, resolved["iterations"], quiet, scoring=scoring,
+                                budget=resolved.get("total_steps"), scoring_label=_scoring_label(resolved, imitated, course))
+            if not quiet:
+                print(_start_line(name, runner, env, resolved, done, remaining, run_dir), file=stream, flush=True)
+            _learn(runner, resolved, run_dir, log_file, remaining, scoring, progress)
+        elif not quiet:
+            print(f"train {name}: already at {done} iteration(s), nothing to train", file=stream, flush=True)
+    finally:
+        log_file.close()
+        env.close()
+    if course is not None:
+        course.plot(run_dir)
+    export_policy(run_dir)
+    if evaluate:
+        final_evaluation(run_dir, resolved, stream, quiet)
+    return run_dir
+
+
+def _resolve(config: str | Path | Mapping[str, Any], name: str | None, *, iterations: int | None,
+             threads: int | None, curriculum: str | Path | None) -> tuple[dict[str, Any], str]:
+    """The stored form of the run's config (what config.toml holds), with the command line's overrides,
+    and the run's name."""
     if isinstance(config, (str, Path)):
         name = name or Path(config).stem
         resolved = load_training_config(config)
@@ -117,13 +158,15 @@ def train(
     if curriculum is not None:
         resolved["curriculum"] = str(Path(curriculum).expanduser().resolve())
         check_curriculum("command line", "--curriculum", resolved)
-    resolved = stored_form(resolved)  # exactly what config.toml holds
-    stream = stream or sys.stdout
-    run_dir = Path(out) / name
+    return stored_form(resolved), name
+
+
+def _open_run_folder(run_dir: Path, resolved: Mapping[str, Any]) -> Path:
+    """The run folder with its config.toml; a folder that holds a run of another config is refused
+    (naming the fields that differ) before anything is written."""
     stored_path = run_dir / "config.toml"
     if stored_path.exists():
-        stored = load_toml(stored_path)
-        diff = config_differences(stored, resolved)
+        diff = config_differences(load_toml(stored_path), resolved)
         if diff:
             raise ValueError(
                 f"run folder {str(run_dir)!r} holds a run with a different config (differs in {diff[:8]}); "
@@ -132,70 +175,79 @@ def train(
     _check_start_checkpoints(resolved)
     run_dir.mkdir(parents=True, exist_ok=True)
     stored_path.write_text(tomli_w.dumps(resolved))
-
-    limit_threads(resolved["threads"])
-    torch.manual_seed(resolved["seed"])
-    course = (CurriculumTraining(resolved, run_dir, executor=executor, workers=workers, address=address)
-              if resolved.get("curriculum") else None)
-    env = build_env(resolved, course.curriculum if course else None)
-    learner_env = FeatureCache.wrap(env, resolved) if cache_features else env
-    Runner = runner_class()
-    log_file = open(run_dir / "train.log", "a", encoding="utf-8")
-    try:
-        with contextlib.redirect_stdout(log_file):
-            runner = Runner(learner_env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
-            runner.add_git_repo_to_log(str(Path(__file__).resolve()))
-        runner.policy = policy_meta(resolved, env)
-        if course is not None:
-            runner.add_state("curriculum", course.curriculum)
-        done = resume(runner, run_dir, stream)
-        imitated = start_steps(resolved)  # the steps that made the starting weights count in the budget
-        if done == 0 and resolved.get("init"):
-            load_start(resolved, runner.alg.actor)
-        elif done == 0 and resolved.get("teacher"):  # a resumed imitation goes on after its last round
-            run_imitation(resolved, run_dir, runner.alg.actor, runner.policy, stream, quiet)
-        if course is not None:
-            course.start(runner, env, done)
-            runner.iteration_callbacks.append(course.after_iteration)
-        scoring = None  # steps outside PPO's own: a curriculum's scoring episodes, the imitation phase's
-        if course is not None or imitated:
-            scoring = lambda: (course.scoring_steps if course is not None else 0) + imitated  # noqa: E731
-        budget = resolved.get("total_steps")
-        remaining = resolved["iterations"] - done
-        if budget is not None and training_steps(resolved, done) + (scoring() if scoring else 0) >= budget:
-            remaining = 0
-        if remaining > 0:
-            start = "start" if resolved.get("init") else "imitation"
-            label = f"scoring + {start}" if imitated and course is not None else (start if imitated else "scoring")
-            progress = Progress(runner, log_file, stream, resolved["iterations"], quiet, scoring=scoring,
-                                budget=budget, scoring_label=label)
-            if budget is not None:
-                _stop_at_budget(runner, resolved, budget, scoring)
-            if not quiet:
-                what = f"resuming at iteration {done}" if done else "starting"
-                limit = f", until {budget:,} environment steps" if budget is not None else ""
-                print(f"train {name}: {what}, {remaining} iteration(s) of {runner.cfg['num_steps_per_env']} steps x "
-                      f"{env.num_envs} agents{limit} -> {run_dir}", file=stream, flush=True)
-            progress.t0 = time.perf_counter()
-            with contextlib.redirect_stdout(log_file):
-                try:
-                    runner.learn(remaining)
-                except _BudgetReached:  # the iteration's checkpoint, as rsl-rl writes the last one
-                    runner.save(str(run_dir / f"model_{runner.current_learning_iteration}.pt"))
-            writer = getattr(runner.logger, "writer", None)
-            if writer is not None and hasattr(writer, "flush"):
-                writer.flush()
-        elif not quiet:
-            print(f"train {name}: already at {done} iteration(s), nothing to train", file=stream, flush=True)
-    finally:
-        log_file.close()
-        env.close()
-    if course is not None:
-        course.plot(run_dir)
-    export_policy(run_dir)
-    if evaluate:
-        final_evaluation(run_dir, resolved, stream, quiet)
     return run_dir
+
+
+def _make_runner(resolved: Mapping[str, Any], env: Any, run_dir: Path, log_file: Any, course: Any,
+                 cache_features: bool) -> Any:
+    """rsl-rl's runner on the environment (its fixed features cached per sample, by default), writing its
+    own console output to train.log, with the policy's metadata and the curriculum in its checkpoints."""
+    learner_env = FeatureCache.wrap(env, resolved) if cache_features else env
+    with contextlib.redirect_stdout(log_file):
+        runner = runner_class()(learner_env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
+        runner.add_git_repo_to_log(str(Path(__file__).resolve()))
+    runner.policy = policy_meta(resolved, env)
+    if course is not None:
+        runner.add_state("curriculum", course.curriculum)
+    return runner
+
+
+def _starting_weights(resolved: Mapping[str, Any], runner: Any, run_dir: Path, done: int, stream: Any,
+                      quiet: bool) -> int:
+    """A new run's starting actor: a policy file's (``init``), or the imitation phase's (``[teacher]``);
+    returns the environment steps that made them (counted in the budget)."""
+    if done == 0 and resolved.get("init"):
+        load_start(resolved, runner.alg.actor)
+    elif done == 0 and resolved.get("teacher"):  # a resumed imitation goes on after its last round
+        run_imitation(resolved, run_dir, runner.alg.actor, runner.policy, stream, quiet)
+    return start_steps(resolved)
+
+
+def _outside_steps(course: Any, imitated: int) -> Any:
+    """The environment steps outside PPO's own so far (a curriculum's scoring episodes, the starting
+    weights'), as a function; None when there are none."""
+    if course is None and not imitated:
+        return None
+    return lambda: (course.scoring_steps if course is not None else 0) + imitated
+
+
+def _remaining_iterations(resolved: Mapping[str, Any], done: int, scoring: Any) -> int:
+    budget = resolved.get("total_steps")
+    if budget is not None and training_steps(resolved, done) + (scoring() if scoring else 0) >= budget:
+        return 0
+    return resolved["iterations"] - done
+
+
+def _scoring_label(resolved: Mapping[str, Any], imitated: int, course: Any) -> str:
+    start = "start" if resolved.get("init") else "imitation"
+    return f"scoring + {start}" if imitated and course is not None else (start if imitated else "scoring")
+
+
+def _start_line(name: str, runner: Any, env: Any, resolved: Mapping[str, Any], done: int, remaining: int,
+                run_dir: Path) -> str:
+    what = f"resuming at iteration {done}" if done else "starting"
+    budget = resolved.get("total_steps")
+    limit = f", until {budget:,} environment steps" if budget is not None else ""
+    return (f"train {name}: {what}, {remaining} iteration(s) of {runner.cfg['num_steps_per_env']} steps x "
+            f"{env.num_envs} agents{limit} -> {run_dir}")
+
+
+def _learn(runner: Any, resolved: Mapping[str, Any], run_dir: Path, log_file: Any, remaining: int, scoring: Any,
+           progress: Progress) -> None:
+    """rsl-rl's loop for ``remaining`` iterations (its console output to train.log), ended early at the
+    step budget with that iteration's checkpoint, as rsl-rl writes the last one."""
+    budget = resolved.get("total_steps")
+    if budget is not None:
+        _stop_at_budget(runner, resolved, budget, scoring)
+    progress.t0 = time.perf_counter()
+    with contextlib.redirect_stdout(log_file):
+        try:
+            runner.learn(remaining)
+        except _BudgetReached:
+            runner.save(str(run_dir / f"model_{runner.current_learning_iteration}.pt"))
+    writer = getattr(runner.logger, "writer", None)
+    if writer is not None and hasattr(writer, "flush"):
+        writer.flush()
 
 
 def _stop_at_budget(runner: Any, config: Mapping[str, Any], budget: int, scoring: Any) -> None:
