@@ -13,8 +13,9 @@ from marl_evo.threads import limit_threads
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_evo.config import EnvConfig
+    from marl_evo.evaluation.evaluate_report import evaluation_report, report_markdown, save_trajectories
     from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
-    from marl_evo.evaluation.rollout import format_summary, run_seeds, summarize
+    from marl_evo.evaluation.rollout import format_summary, run_seeds
 
     if args.set is not None:
         config_files, configs = _set_configs(args)
@@ -53,47 +54,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 num_envs=args.num_envs, map_pool=args.map_pool, end_on_collision=end_on_collision,
                 record_trajectories=True,
             )
-        _save_trajectories(args.trajectories, points, records)
+        save_trajectories(args.trajectories, points, records)
     else:
         records = run_plan(points, protocol, executor=args.executor, workers=args.workers, address=args.address,
                            out_dir=args.out, progress=not args.no_progress and args.episodes * len(points) >= 500)
     wall = time.perf_counter() - t0
-    runs = []
-    for point, path in zip(points, config_files):
-        recs = records[point.key]
-        runs.append({
-            "config_file": path,
-            "config": point.config.replace(end_on_collision=end_on_collision).to_dict(),
-            "summary": summarize(recs),
-            "episodes": [dict(r.to_dict(), success=r.success) for r in recs],
-        })
-        if args.ceiling:
-            _add_ceiling(runs[-1], point.config, recs, args)
-    everything = [r for point in points for r in records[point.key]]
-    report = {
-        "policy": args.policy,
-        "pedestrian_policy": args.pedestrian_policy,
-        "seeds": [args.seed, args.seed + args.episodes - 1],
-        "maps": args.maps,
-        "map_pool": args.map_pool,
-        "end_on_collision": end_on_collision,
-        "wall_time_s": wall,
-    }
-    if len(runs) == 1:
-        report.update(config_file=runs[0]["config_file"], config=runs[0]["config"], summary=runs[0]["summary"],
-                      episodes=runs[0]["episodes"])
-        if args.ceiling:
-            report["ceiling"] = runs[0]["ceiling"]
-    else:
-        report.update(summary=summarize(everything), runs=runs)
-        if args.ceiling:
-            from marl_evo.oracle.ceiling import against_ceiling, summarize_ceilings
-
-            kept = [c for run in runs for c in run["_ceilings"]]
-            report["ceiling"] = dict(against_ceiling([r.success for r in everything], kept),
-                                     summary=summarize_ceilings(kept))
-    for run in runs:
-        run.pop("_ceilings", None)
+    report, runs = evaluation_report(
+        args.policy, args.pedestrian_policy, points, config_files, records, first_seed=args.seed,
+        episodes=args.episodes, maps=args.maps, map_pool=args.map_pool, end_on_collision=end_on_collision,
+        wall_time_s=wall, ceiling=args.ceiling, ceiling_cache=args.ceiling_cache)
     if args.set is not None:
         report["set"] = args.set
     if args.json:
@@ -101,7 +70,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             json.dump(json_safe(report), fh, indent=1)
     if args.markdown:
         with open(args.markdown, "w", encoding="utf-8") as fh:
-            fh.write(_markdown(report, runs))
+            fh.write(report_markdown(report, runs))
     who = f"{args.policy}" + ("" if args.pedestrian_policy is None else f" among pedestrians driven by {args.pedestrian_policy}")
     print(f"{who}: seeds {args.seed}..{args.seed + args.episodes - 1}, {len(runs)} config(s), {wall:.1f} s")
     if len(runs) > 1:
@@ -142,50 +111,6 @@ def _set_configs(args: argparse.Namespace):
     chosen = sets[name]
     args.episodes, args.seed = len(chosen.seeds), chosen.seeds[0]
     return [n for n, _ in chosen.configs], [c for _, c in chosen.configs]
-
-
-def _add_ceiling(run: dict, config, records, args: argparse.Namespace) -> None:
-    """The ceiling of the same episodes beside the run's figures, and ``solvable`` in every episode."""
-    from marl_evo.oracle.ceiling import against_ceiling, summarize_ceilings
-    from marl_evo.oracle.store import kept_ceilings
-
-    seeds = [r.seed for r in records]
-    ceilings = kept_ceilings(config, seeds, map_pool=args.map_pool, maps=args.maps, cache_dir=args.ceiling_cache)
-    run["ceiling"] = dict(against_ceiling([r.success for r in records], ceilings),
-                          summary=summarize_ceilings(ceilings))
-    run["_ceilings"] = ceilings
-    for episode, c in zip(run["episodes"], ceilings):
-        episode["solvable"] = c.solvable
-
-
-def _markdown(report: dict, runs: list[dict]) -> str:
-    from marl_evo.evaluation.rollout import format_summary
-
-    lines = [f"# Evaluation of `{report['policy']}`", "",
-             f"Seeds {report['seeds'][0]}..{report['seeds'][1]}; pedestrians: {report['pedestrian_policy'] or 'the config mix'}; "
-             + ("episodes end at the first collision." if report["end_on_collision"] else "collisions counted, episodes go on."),
-             ""]
-    for run in runs:
-        lines += [f"## {run['config_file'] or 'built-in defaults'}", "", "```", format_summary(run["summary"]), "```", ""]
-    return "\n".join(lines)
-
-
-def _save_trajectories(path: str, points, records) -> None:
-    """One .npz: for config i and seed s, arrays ``c{i}_s{s}_positions`` [T+1, n, 2], ``_headings``,
-    ``_radius``, ``_goal`` and ``_walls``."""
-    import numpy as np
-
-    arrays = {}
-    for i, point in enumerate(points):
-        for r in records[point.key]:
-            t = r.trajectory
-            stem = f"c{i}_s{r.seed}"
-            arrays[f"{stem}_positions"] = t.positions
-            arrays[f"{stem}_headings"] = t.headings
-            arrays[f"{stem}_radius"] = t.radius
-            arrays[f"{stem}_goal"] = t.goal
-            arrays[f"{stem}_walls"] = t.walls
-    np.savez_compressed(path, **arrays)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

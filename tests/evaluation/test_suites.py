@@ -61,7 +61,7 @@ def test_fixed_goals_keep_start_and_goal_across_runs():
     rows = result["rows"]
     assert [r["goal"] for r in rows] == [0, 1, 2]
     assert all(r["paper"] and len(r["paper"]) == 4 for r in rows)
-    from marl_evo.commands.experiment import to_markdown
+    from marl_evo.evaluation.suite_report import to_markdown
 
     pooled = next(line for line in to_markdown(result).splitlines() if line.startswith("| **all**"))  # all runs of the three goals, the paper's mean beside them
     k = sum(r["policies"]["wp+mpc"]["summary"]["success"]["count"] for r in rows)
