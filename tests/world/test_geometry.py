@@ -15,12 +15,12 @@ import math
 
 import numpy as np
 import pytest
+from fcl_oracle import StaticOracle  # tests/world/fcl_oracle.py: the exact references live with the tests
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shapely_reference import lidar_scan_shapely
 
 from marl_evo.world import geometry as geo
-from marl_evo.world.fcl_oracle import StaticOracle
-from marl_evo.world.shapely_reference import lidar_scan_shapely
 
 # --------------------------------------------------------------------------------------------------
 # scene generators

@@ -16,7 +16,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString, Point
 
-from .geometry import beam_directions
+from marl_evo.world.geometry import beam_directions
 
 __all__ = ["lidar_scan_shapely"]
 
