@@ -27,6 +27,7 @@ import numpy as np
 import shapely
 
 from marl_evo.maps.base import Map
+from marl_evo.maps.paths import pull_string
 from marl_evo.world.state import WorldState
 
 __all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "resample", "tighten"]
@@ -136,16 +137,7 @@ def tighten(world: Map, path: np.ndarray, clearance: float, spacing: float = 0.0
     up to a cell away from a corner; points between them let the path hug the corner within a cell.
     """
     for _ in range(passes):
-        dense = resample(path, spacing)
-        out = [dense[0]]
-        i = 0
-        while i < len(dense) - 1:
-            rest = dense[i + 1 :]
-            ok = world.segment_is_free(np.repeat(dense[i][None], len(rest), 0), rest, clearance * 0.999)
-            ahead = np.flatnonzero(ok)
-            i = i + 1 + (int(ahead[-1]) if len(ahead) else 0)
-            out.append(dense[i])
-        path = np.asarray(out)
+        path = pull_string(world, resample(path, spacing), clearance)
     return path
 
 
