@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.config import DESIGN_VARIABLES, load_toml
+from marl_evo.fields import check_keys
 from marl_evo.training.config import check_int
 
 __all__ = ["GOALS", "MODES", "Method", "SetSpec", "StudyConfig", "load_study"]
@@ -22,12 +23,6 @@ GOALS = ("goal", "waypoint")
 
 MODES = ("plain", "wp+")
 """How a trained policy is evaluated: on its own, or inside the hierarchical navigator (``wp+``)."""
-
-
-def _check_keys(source: str, data: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
-    unknown = sorted(set(data) - set(allowed))
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
 
 
 @dataclass(frozen=True)
@@ -79,7 +74,7 @@ class SetSpec:
 
     @classmethod
     def from_dict(cls, source: str, data: Mapping[str, Any], *, configs_needed: bool = True) -> SetSpec:
-        _check_keys(source, data, ("configs", "episodes", "seed", "ranges"))
+        check_keys(source, data, ("configs", "episodes", "seed", "ranges"))
         configs = check_int(source, "configs", data.get("configs", 1), 1) if configs_needed else 0
         ranges = []
         for name, bounds in dict(data.get("ranges", {})).items():
@@ -155,7 +150,7 @@ def load_study(path: str | Path) -> StudyConfig:
     if not path.is_file():
         raise ValueError(f"study config {source!r}: file not found")
     data = load_toml(path)
-    _check_keys(source, data, KEYS)
+    check_keys(source, data, KEYS)
     here = path.parent
     training = here / str(data.get("training", ""))
     if not training.is_file():
@@ -165,7 +160,7 @@ def load_study(path: str | Path) -> StudyConfig:
         raise ValueError(f"{source}: ranges = {data.get('ranges')!r}: no such ranges file (the training ranges)")
     methods = []
     for i, m in enumerate(data.get("methods", [])):
-        _check_keys(f"{source}: methods[{i}]", m, ("name", "curriculum", "goal", "evaluate"))
+        check_keys(f"{source}: methods[{i}]", m, ("name", "curriculum", "goal", "evaluate"))
         curriculum = here / str(m.get("curriculum", ""))
         if not curriculum.is_file():
             raise ValueError(f"{source}: methods[{i}].curriculum = {m.get('curriculum')!r}: no such curriculum file")
@@ -182,7 +177,7 @@ def load_study(path: str | Path) -> StudyConfig:
         raise ValueError(f"{source}: seeds = {seeds!r}; expected a list of distinct non-negative integers")
     seeds = tuple(check_int(source, "seeds[]", s, 0) for s in seeds)
     tests = dict(data.get("test", {}))
-    _check_keys(f"{source}: test", tests, TEST_SETS)
+    check_keys(f"{source}: test", tests, TEST_SETS)
     missing = [t for t in TEST_SETS if t not in tests]
     if missing:
         raise ValueError(f"{source}: test: missing table(s) {missing}; expected {list(TEST_SETS)}")

@@ -16,8 +16,10 @@ from typing import Any
 
 import tomli_w
 
+from marl_evo import fields
 from marl_evo.config import EnvConfig, load_toml
 from marl_evo.controllers.action_codes import ACTION_KINDS
+from marl_evo.fields import check_keys
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.vec_env import GOAL_KINDS
 
@@ -108,18 +110,12 @@ def _fail(source: str, message: str) -> None:
 
 
 def _check_keys(source: str, table: str, data: Mapping[str, Any], allowed: Mapping[str, Any] | set | list) -> None:
-    if not isinstance(data, Mapping):
-        _fail(source, f"[{table}] must be a table, got {type(data).__name__}")
-    unknown = [k for k in data if k not in allowed]
-    if unknown:
-        _fail(source, f"[{table}] has unknown key(s) {unknown}; allowed keys: {sorted(allowed)}")
+    check_keys(source, data, allowed, table)
 
 
 def check_int(source: str, name: str, value: Any, low: int) -> int:
     """``value`` as an int, or a ValueError naming ``source`` and ``name`` unless it is an integer >= ``low``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        _fail(source, f"{name} = {value!r}: expected an integer >= {low}")
-    return int(value)
+    return fields.check_int(source, name, value, low, sep=": ")
 
 
 def _path(base_dir: Path, value: str) -> str:
