@@ -46,6 +46,8 @@ PLACES = {
     "plain_json": "config",
     "shared_files": "config",
     "threads": "config",
+    "fields": "config",
+    "registry": "config",
     "executors": "config",
     "data": "config",
     "maps": "maps",

@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from marl_evo.registry import Registry
 from marl_evo.world.state import WorldState
 
 
@@ -40,30 +41,22 @@ class Controller:
         self.reset(state, envs)
 
 
-_CONTROLLERS: dict[str, Callable[..., Controller]] = {}
+_CONTROLLERS: Registry[type[Controller]] = Registry("controller", set_name=True)
 
 
 def register_controller(name: str) -> Callable[[type[Controller]], type[Controller]]:
     """Class decorator: register a controller class under ``name``."""
-
-    def decorate(cls: type[Controller]) -> type[Controller]:
-        if name in _CONTROLLERS and _CONTROLLERS[name] is not cls:
-            raise ValueError(f"controller {name!r} is already registered")
-        cls.name = name
-        _CONTROLLERS[name] = cls
-        return cls
-
-    return decorate
+    return _CONTROLLERS.register(name)
 
 
 def controller_names() -> tuple[str, ...]:
-    return tuple(_CONTROLLERS)
+    return _CONTROLLERS.names()
 
 
 def make_controller(name: str, **kwargs) -> Controller:
     """A registered controller by name, or a "module:Class" string."""
     if name in _CONTROLLERS:
-        return _CONTROLLERS[name](**kwargs)
+        return _CONTROLLERS.get(name)(**kwargs)
     if ":" in name:
         module, _, attr = name.partition(":")
         try:
@@ -71,4 +64,4 @@ def make_controller(name: str, **kwargs) -> Controller:
         except (ImportError, AttributeError) as exc:
             raise ValueError(f"controller {name!r} could not be imported: {exc}") from None
         return cls(**kwargs)
-    raise ValueError(f"unknown controller {name!r}; expected one of {sorted(_CONTROLLERS)} or 'module:Class'")
+    raise ValueError(f"unknown controller {name!r}; expected one of {sorted(_CONTROLLERS.names())} or 'module:Class'")

@@ -19,6 +19,7 @@ import numpy as np
 
 from marl_evo.config import VariableRanges, default_ranges_path, load_toml
 from marl_evo.curriculum.base import Curriculum
+from marl_evo.registry import Registry
 
 __all__ = [
     "CurriculumConfig",
@@ -28,26 +29,19 @@ __all__ = [
     "register_curriculum",
 ]
 
-_REGISTRY: dict[str, type[Curriculum]] = {}
+_REGISTRY: Registry[type[Curriculum]] = Registry("curriculum", set_name=True)
 DEFAULT_RANGES = "../envs/paper_training.toml"
 
 
 def register_curriculum(name: str) -> Callable[[type[Curriculum]], type[Curriculum]]:
     """Class decorator: make a `Curriculum` subclass available as ``name = "NAME"`` in curriculum files."""
 
-    def deco(cls: type[Curriculum]) -> type[Curriculum]:
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
-            raise ValueError(f"curriculum {name!r} is already registered")
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return deco
+    return _REGISTRY.register(name)
 
 
 def curriculum_names() -> list[str]:
     _load_builtins()
-    return sorted(_REGISTRY)
+    return sorted(_REGISTRY.names())
 
 
 BUILTIN_MODULES = ("simple", "ect", "population", "learnability")
@@ -64,8 +58,8 @@ def _load_builtins() -> None:
 def curriculum_class(name: Any) -> type[Curriculum]:
     _load_builtins()
     if name not in _REGISTRY:
-        raise ValueError(f"name = {name!r}: unknown curriculum; expected one of {sorted(_REGISTRY)}")
-    return _REGISTRY[name]
+        raise ValueError(f"name = {name!r}: unknown curriculum; expected one of {sorted(_REGISTRY.names())}")
+    return _REGISTRY.get(name)
 
 
 @dataclass(frozen=True)

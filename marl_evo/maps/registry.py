@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from marl_evo.config import MAP_FAMILIES
+from marl_evo.registry import Registry
 
 if TYPE_CHECKING:
     from marl_evo.config import EnvConfig
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 MapBuilder = Callable[["EnvConfig", np.random.Generator], "Map"]
 """A family builds one map from a config and the generator it must draw from (and nothing else)."""
 
-_FAMILIES: dict[str, MapBuilder] = {}
+_FAMILIES: Registry[MapBuilder] = Registry("map family")
 
 
 def register_map_family(name: str) -> Callable[[MapBuilder], MapBuilder]:
@@ -32,22 +33,13 @@ def register_map_family(name: str) -> Callable[[MapBuilder], MapBuilder]:
             "so that configs accept it"
         )
 
-    def decorate(builder: MapBuilder) -> MapBuilder:
-        if name in _FAMILIES and _FAMILIES[name] is not builder:
-            raise ValueError(f"map family {name!r} is already registered")
-        _FAMILIES[name] = builder
-        return builder
-
-    return decorate
+    return _FAMILIES.register(name)
 
 
 def map_family_names() -> tuple[str, ...]:
     """The registered families' names, in registration order."""
-    return tuple(_FAMILIES)
+    return _FAMILIES.names()
 
 
 def get_map_family(name: str) -> MapBuilder:
-    try:
-        return _FAMILIES[name]
-    except KeyError:
-        raise ValueError(f"unknown map family {name!r}; expected one of {sorted(_FAMILIES)}") from None
+    return _FAMILIES.get(name)
