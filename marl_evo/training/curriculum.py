@@ -25,7 +25,9 @@ the episode seed stream).
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -38,11 +40,24 @@ __all__ = ["CurriculumTraining", "curriculum_config", "record_scalars", "trainin
 
 def curriculum_config(config: Mapping[str, Any]) -> Any:
     """The `CurriculumConfig` of a resolved training config: its file, with the run's ``[env]`` as the
-    ranges' fixed parameters. A ValueError names the problem (unknown name, bad option, missing file)."""
+    ranges' fixed parameters. A ValueError names the problem (unknown name, bad option, missing file).
+
+    Parsed once per (file, its modification time, ``[env]``): the config's check, the curriculum of the
+    run and the imitation phase's episodes all get the same frozen object."""
+    path = Path(config["curriculum"])
+    try:
+        stamp = path.stat().st_mtime_ns
+    except OSError:
+        stamp = None  # load_curriculum names the missing file
+    return _parsed_curriculum(str(path), stamp, json.dumps(config["env"], sort_keys=True, default=str))
+
+
+@lru_cache(maxsize=32)
+def _parsed_curriculum(path: str, stamp: int | None, env: str) -> Any:
     from marl_evo.curriculum import load_curriculum
 
-    parsed = load_curriculum(config["curriculum"])
-    base = EnvConfig.from_dict(config["env"])
+    parsed = load_curriculum(path)
+    base = EnvConfig.from_dict(json.loads(env))
     try:
         ranges = dataclasses.replace(parsed.ranges, base=base)
     except ValueError as exc:
