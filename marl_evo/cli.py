@@ -7,14 +7,21 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from marl_evo.config import EnvConfig, VariableRanges, paper_ranges
+from marl_evo.bench import format_table, run
+from marl_evo.commands.common import FILE_OUTPUTS, check_output_path
+from marl_evo.config import EnvConfig, VariableRanges, load_toml, paper_ranges
+from marl_evo.controllers import make_controller
+from marl_evo.maps import generate_map
+from marl_evo.render.episode import EpisodeRecorder
+from marl_evo.render.maps import save_gallery, save_map_png
+from marl_evo.simulation import CrowdSimulation
+from marl_evo.threads import limit_threads
 
 
 def _config(path: str | None) -> EnvConfig:
     """An EnvConfig TOML, or a ranges TOML (whose moderate config is used)."""
     if path is None:
         return EnvConfig()
-    from marl_evo.config import load_toml
 
     if "ranges" in load_toml(path):
         print(f"{path} holds variable ranges: using their moderate config", file=sys.stderr)
@@ -23,7 +30,6 @@ def _config(path: str | None) -> EnvConfig:
 
 
 def cmd_maps(args: argparse.Namespace) -> int:
-    from marl_evo.render.maps import save_gallery
 
     ranges = paper_ranges() if args.ranges is None else VariableRanges.from_toml(args.ranges)
     out = save_gallery(args.out, ranges, seed=args.seed, n=args.n)
@@ -32,8 +38,6 @@ def cmd_maps(args: argparse.Namespace) -> int:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
-    from marl_evo.maps import generate_map
-    from marl_evo.render.maps import save_map_png
 
     config = _config(args.config)
     world_map = generate_map(config, args.seed)
@@ -46,9 +50,6 @@ def cmd_map(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from marl_evo.controllers import make_controller
-    from marl_evo.render.episode import EpisodeRecorder
-    from marl_evo.simulation import CrowdSimulation
 
     config = _config(args.config).replace(end_on_collision=False)  # as in evaluation: collisions go on
     if args.robot == "random":
@@ -73,11 +74,9 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from marl_evo.bench import format_table, run
 
     sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
     if args.threads > 0:
-        from marl_evo.threads import limit_threads
 
         limit_threads(args.threads)
     rows = run(sections, quick=args.quick)
@@ -160,7 +159,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from marl_evo.commands.common import FILE_OUTPUTS, check_output_path
 
     try:
         if getattr(args, "out", None) is not None:

@@ -12,6 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from marl_evo.config import EnvConfig
 from marl_evo.controllers.base import Controller
+from marl_evo.render.episode import EpisodeRecorder
 from marl_evo.sensors.observation import FullLayout
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 
@@ -189,7 +190,6 @@ class CrowdNavParallelEnv(ParallelEnv):
         self._episode_seed = episode_seed
         self._episode = {a: {"perfscore": 0.0, "wall_collisions": 0, "pedestrian_collisions": 0} for a in self.agents}
         if self._recorder is not None or self.render_mode is not None:
-            from marl_evo.render.episode import EpisodeRecorder
 
             self._recorder = EpisodeRecorder(self.sim, env=0)
         obs = self._observations(self.agents)

@@ -31,6 +31,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from marl_evo.threads import limit_threads
+
 __all__ = ["EXECUTORS", "ChunkError", "ChunkStore", "fingerprint", "run_chunks"]
 
 EXECUTORS = ("local", "ray")
@@ -117,7 +119,6 @@ def _init_worker() -> None:
         # numba reads this once; changing it after its threads started raises, so only before import
         os.environ["NUMBA_NUM_THREADS"] = "1"
     if "torch" in sys.modules or "numba" in sys.modules:
-        from marl_evo.threads import limit_threads
 
         limit_threads(1)
 

@@ -62,6 +62,8 @@ from tensordict import TensorDict
 
 from marl_evo.config import EnvConfig
 from marl_evo.controllers.action_codes import ACTION_KINDS, decode_actions, num_actions
+from marl_evo.controllers.policy import PolicyController
+from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.sensors.observation import OBSERVATION_KINDS
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 from marl_evo.world.placement import new_goal
@@ -258,8 +260,6 @@ class CrowdVecEnv(VecEnv):
         """The navigator ``wp+SPEC`` wraps a policy of this observation kind in at evaluation
         (`marl_evo.policies.registry.NavigatorPolicy`), with the batch's sensors. Its wrapped controller
         only names the observation kind: the learner acts, through `step`."""
-        from marl_evo.controllers.policy import PolicyController
-        from marl_evo.planning.navigator import WaypointNavigator
 
         def learner_acts(obs: np.ndarray) -> np.ndarray:
             raise RuntimeError("CrowdVecEnv's navigator builds observations only; the learner acts")

@@ -21,7 +21,9 @@ import time
 import numpy as np
 
 from marl_evo.config import DESIGN_VARIABLES, paper_ranges
+from marl_evo.planning.global_planner import map_from_walls, plan_path, polyline_length
 from marl_evo.shared_files import find_ga3c
+from marl_evo.world.scenario import cached_map
 
 PAPER_EPISODES = 7 * 2 * 5000
 
@@ -48,6 +50,7 @@ def training_range_configs(n: int, seed: int = 0):
 def episodes_per_second(spec: str, episodes_per_config: int, configs: int, num_envs: int = 128,
                         end_on_collision: bool = True) -> tuple[float, int]:
     """(episodes/s, episodes measured) over ``configs`` configs drawn from the training ranges."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.plan import cached_policy
     from marl_evo.evaluation.rollout import limit_threads, run_seeds
 
@@ -68,6 +71,7 @@ def episodes_per_second(spec: str, episodes_per_config: int, configs: int, num_e
 def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[float, int]:
     """(episodes/s, episodes) of the paper's 14 ranking points (7 variables x 2 ends, others moderate)
     run by a local pool of ``workers`` processes (start-up and warm-up included)."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.plan import Protocol, run_plan
     from marl_evo.evaluation.sensitivity import sensitivity_points
 
@@ -82,8 +86,6 @@ def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[fl
 def replan_seconds(plans: int) -> tuple[float, float]:
     """(median seconds per plan, plan length [m]): plans from ``plans`` start points near the 9-room
     cell's longest path's start to its goal (each start new, so none is remembered)."""
-    from marl_evo.planning.global_planner import map_from_walls, plan_path, polyline_length
-    from marl_evo.world.scenario import cached_map
 
     config = paper_ranges().moderate().replace(room_number=9, pedestrian_number=0)
     clearance = config.robot_radius + 0.1

@@ -35,7 +35,19 @@ from pathlib import Path
 
 import torch
 
-from marl_evo.config import EnvConfig
+from marl_evo.config import EnvConfig, paper_ranges
+from marl_evo.training import (
+    default_models,
+    load_training_config,
+    policy_meta,
+    resolve_training_config,
+    runner_class,
+    train_cfg,
+)
+from marl_evo.training.curriculum import CurriculumTraining
+from marl_evo.training.features import FeatureCache
+from marl_evo.training.run import build_env
+from marl_evo.vec_env import CrowdVecEnv
 
 Row = tuple[str, float, str]
 
@@ -50,8 +62,6 @@ def ppo_runner(num_envs: int, steps: int, observation: str = "full", actions: st
             prefetch: bool = True):
     from rsl_rl.runners import OnPolicyRunner
 
-    from marl_evo.training import default_models
-    from marl_evo.vec_env import CrowdVecEnv
 
     env = CrowdVecEnv(ARENA, num_envs, seed=0, observation=observation, actions=actions, map_pool=8, prefetch=prefetch)
     actor, critic = default_models(observation, actions)
@@ -119,9 +129,6 @@ def curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int,
     before it); the seconds of the timed iterations, the curriculum's own and the scoring ones."""
     import tempfile
 
-    from marl_evo.training import policy_meta, resolve_training_config, runner_class, train_cfg
-    from marl_evo.training.curriculum import CurriculumTraining
-    from marl_evo.training.run import build_env
 
     cfg = {
         "seed": 0, "num_envs": num_envs, "iterations": iterations + 1, "map_pool": 8, "prefetch": False,
@@ -174,7 +181,6 @@ def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = N
     """The curriculum rows (module docstring). ``curricula`` (name -> curriculum TOML; default: the
     shipped files), ``env`` (the fixed parameters; default: the paper ranges') and the sizes may be
     given, e.g. to test the rows at tiny sizes."""
-    from marl_evo.config import paper_ranges
 
     root = Path(__file__).resolve().parents[2] / "curricula"
     names = ("uniform", "fixed_hardest", "ect", "population", "learnability")
@@ -216,9 +222,6 @@ def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONF
                        steps: int | None = None, repeats: int | None = None) -> list[Row]:
     """The feature-cache rows (module docstring): a training config's learner alone with its model's fixed
     features cached per sample and computed in every pass (median of ``repeats`` updates each)."""
-    from marl_evo.training import load_training_config, runner_class, train_cfg
-    from marl_evo.training.features import FeatureCache
-    from marl_evo.training.run import build_env
 
     num_envs = num_envs or (16 if quick else 64)
     steps = steps or (16 if quick else 32)
@@ -263,9 +266,6 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
     its learner alone, with the fixed features computed once per observation (the actor's ``policy`` and
     the critic's ``critic`` groups are the same observation) and once per group (the earlier way); the
     two alternate in one run."""
-    from marl_evo.training import load_training_config, runner_class, train_cfg
-    from marl_evo.training.features import FeatureCache
-    from marl_evo.training.run import build_env
 
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 1 if quick else 3

@@ -20,6 +20,7 @@ import time
 import torch
 
 from marl_evo.bench.learning import curriculum_run, ppo_runner, time_learn
+from marl_evo.config import paper_ranges
 
 Row = tuple[str, float, str]
 
@@ -84,7 +85,6 @@ def curriculum_rows(quick: bool = False, cores: int | None = None) -> list[Row]:
     """A population-curriculum training run alone and beside ``cores`` busy loops (module docstring)."""
     from pathlib import Path
 
-    from marl_evo.config import paper_ranges
 
     cores = cores or os.cpu_count() or 1
     population = str(Path(__file__).resolve().parents[2] / "curricula" / "population.toml")

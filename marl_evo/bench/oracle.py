@@ -16,6 +16,8 @@ import numpy as np
 from marl_evo.config import paper_ranges
 from marl_evo.oracle.ceiling import scenario_problem, solve_problem
 from marl_evo.oracle.future import record_futures
+from marl_evo.planning.predictive import PredictivePlanner
+from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import build_scenario
 
 
@@ -47,8 +49,6 @@ def rows(quick: bool = False):
 def predictive_step(quick: bool) -> float:
     """Seconds per step of the predictive planner driving the robot (one environment; the simulator's
     own step is timed apart and left out)."""
-    from marl_evo.planning.predictive import PredictivePlanner
-    from marl_evo.simulation import CrowdSimulation
 
     config = paper_ranges().moderate().replace(end_on_collision=False)
     planner = PredictivePlanner()

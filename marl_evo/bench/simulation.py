@@ -24,6 +24,7 @@ def _hardest():
 
 
 def _open_arena():
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.bench.learning import ARENA
 
     return ARENA

@@ -6,14 +6,14 @@ import argparse
 import json
 import time
 
+from marl_evo.config import EnvConfig
+from marl_evo.executors import progress_bar
+from marl_evo.oracle.ceiling import summarize_ceilings
+from marl_evo.oracle.store import kept_ceilings
 from marl_evo.threads import limit_threads
 
 
 def cmd_ceiling(args: argparse.Namespace) -> int:
-    from marl_evo.config import EnvConfig
-    from marl_evo.executors import progress_bar
-    from marl_evo.oracle.ceiling import summarize_ceilings
-    from marl_evo.oracle.store import kept_ceilings
 
     if args.episodes < 1:
         raise ValueError(f"--episodes {args.episodes}: expected a positive integer")

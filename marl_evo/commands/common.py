@@ -6,6 +6,8 @@ import argparse
 import os
 from pathlib import Path
 
+from marl_evo.executors import import_ray
+
 
 def add_executor_arguments(p: argparse.ArgumentParser, workers: int | None = None, why: str = "") -> None:
     """--executor, --workers, --address and --no-progress. ``workers`` is the default (None: the CPU
@@ -30,7 +32,6 @@ def check_executor_arguments(args: argparse.Namespace) -> None:
     if args.address and args.executor != "ray":
         raise ValueError("--address is for --executor ray")
     if args.executor == "ray":
-        from marl_evo.executors import import_ray
 
         import_ray()  # a clear error now, before any work, if Ray is not installed
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from marl_evo.curriculum.plot import plot_curriculum
+
 
 def cmd_curriculum_plot(args: argparse.Namespace) -> int:
-    from marl_evo.curriculum.plot import plot_curriculum
 
     out = plot_curriculum(args.run, args.out)
     print(f"wrote {out}")

@@ -25,6 +25,9 @@ from marl_evo.commands.common import (
     check_executor_arguments,
     shipped_policies,
 )
+from marl_evo.config import load_toml, paper_ranges
+from marl_evo.curriculum.log import read_log
+from marl_evo.curriculum.registry import curriculum_class
 from marl_evo.shared_files import find_ga3c
 
 SIZES = {
@@ -54,8 +57,6 @@ def curriculum_demo_config(out_dir: Path, quick: bool = False, source: Path = CU
     ``out_dir/population.toml`` (a training config names its curriculum by path)."""
     import tomli_w
 
-    from marl_evo.config import load_toml
-    from marl_evo.curriculum.registry import curriculum_class
 
     size = CURRICULUM_SIZES["quick" if quick else "default"]
     config = load_toml(source)
@@ -86,7 +87,7 @@ def population_line(record: dict[str, Any]) -> str:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from marl_evo.config import paper_ranges
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.matrix import run_matrix
     from marl_evo.evaluation.matrix import write_report as write_matrix
     from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points
@@ -196,7 +197,7 @@ def _times_table(times: list[dict[str, Any]]) -> str:
 def _curriculum_run(args: argparse.Namespace, out: Path) -> Path:
     """Train the short population-curriculum run into ``out/curriculum`` (resumed if there) and print its
     last population record; scoring episodes run in this process unless --workers or --executor say."""
-    from marl_evo.curriculum.log import read_log
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.training import train
 
     run_dir = out / "curriculum"

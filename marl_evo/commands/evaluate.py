@@ -6,13 +6,14 @@ import argparse
 import json
 import time
 
-from marl_evo.commands.common import add_executor_arguments
+from marl_evo.commands.common import add_executor_arguments, check_executor_arguments
+from marl_evo.config import EnvConfig
 from marl_evo.plain_json import json_safe
 from marl_evo.threads import limit_threads
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from marl_evo.config import EnvConfig
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.evaluate_report import evaluation_report, report_markdown, save_trajectories
     from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
     from marl_evo.evaluation.rollout import format_summary, run_seeds
@@ -30,7 +31,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError(f"--num-envs {args.num_envs}: expected a positive integer")
     if args.maps is not None and args.map_pool is not None:
         raise ValueError("give --maps (episode k on map k mod M) or --map-pool (random draws), not both")
-    from marl_evo.commands.common import check_executor_arguments
 
     check_executor_arguments(args)
     if args.ceiling and args.pedestrian_policy is not None:
@@ -96,6 +96,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def _set_configs(args: argparse.Namespace):
     """``--set STUDY_TOML:NAME``: the configs (named as in the study) and episode seeds of a study's set;
     they replace --config, --episodes and --seed."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.study.config import load_study
     from marl_evo.study.sets import evaluation_sets
 

@@ -16,16 +16,17 @@ import time
 from pathlib import Path
 
 from marl_evo.commands.common import split_specs
+from marl_evo.executors import ChunkStore
+from marl_evo.threads import limit_threads
 
 DEFAULT_POLICIES = ("straight", "wp+straight", "mpc", "wp+mpc")
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.report import write_report_files
     from marl_evo.evaluation.suite_report import json_ready, plot, plot_examples, to_markdown, write_gifs
     from marl_evo.evaluation.suites import load_suite, run_suite, suite_fingerprint
-    from marl_evo.executors import ChunkStore
-    from marl_evo.threads import limit_threads
 
     limit_threads(args.threads)
     suite = load_suite(args.suite)

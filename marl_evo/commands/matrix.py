@@ -12,6 +12,7 @@ from marl_evo.commands.common import (
     shipped_policies,
     split_specs,
 )
+from marl_evo.config import EnvConfig, paper_ranges
 from marl_evo.shared_files import find_ga3c
 
 DEFAULT_PEDESTRIANS = ("static", "linear", "circle", "random_walk", "social_force")
@@ -32,7 +33,7 @@ def default_pedestrians() -> list[str]:
 
 
 def cmd_matrix(args: argparse.Namespace) -> int:
-    from marl_evo.config import EnvConfig, paper_ranges
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.matrix import MatrixResult, run_matrix, to_markdown, write_report
     from marl_evo.evaluation.plan import Protocol
 

@@ -8,10 +8,11 @@ import time
 from pathlib import Path
 
 from marl_evo.commands.common import add_executor_arguments, check_executor_arguments, split_specs
+from marl_evo.config import VariableRanges, paper_ranges
 
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
-    from marl_evo.config import VariableRanges, paper_ranges
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.plan import Protocol, check_points
     from marl_evo.evaluation.sensitivity import (
         PROTOCOLS,
@@ -53,6 +54,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.sensitivity_compare import compare_markdown, load_result, plot_comparison
 
     results = [load_result(r) for r in args.results]

@@ -8,6 +8,7 @@ from marl_evo.commands.common import add_executor_arguments, check_executor_argu
 
 
 def cmd_study(args: argparse.Namespace) -> int:
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.study import load_study, run_study
 
     check_executor_arguments(args)

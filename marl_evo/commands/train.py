@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from marl_evo.commands.common import check_executor_arguments
+
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from marl_evo.commands.common import check_executor_arguments
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.training import train
 
     check_executor_arguments(args)

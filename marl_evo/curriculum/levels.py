@@ -36,6 +36,7 @@ def _steps(ranges: VariableRanges, name: str, steps: Mapping[str, int]) -> list[
 
 def _fit_x(values: Sequence[float]) -> list[float]:
     """Sweep x positions with an infinite level one step after the largest finite one."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.sensitivity import fit_positions
 
     return fit_positions(values)

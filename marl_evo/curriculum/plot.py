@@ -77,6 +77,7 @@ def plot_curriculum(log: str | Path, out: str | Path | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: these pull in torch, which importing this module does not
     import matplotlib.pyplot as plt
 
     from marl_evo.evaluation.report import save_figure

@@ -95,6 +95,7 @@ def _in(v: Any) -> float:
 
 def paper_ranking() -> Ranking:
     """The paper's table for the published GA3C-CADRL (differences only, no sweeps)."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.sensitivity import PAPER_RANKING
 
     return Ranking(tuple(PAPER_RANKING.items()), source="paper")
@@ -103,6 +104,7 @@ def paper_ranking() -> Ranking:
 def ranking_from_file(path: str | Path, ranges: VariableRanges) -> Ranking:
     """A ranking from a sensitivity JSON of `marl-evo sensitivity`. It must rank the ranges file's
     seven variables over the same ranges; a missing or foreign file raises a ValueError naming it."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.sensitivity import SensitivityResult
 
     path = Path(path)
@@ -136,6 +138,7 @@ def as_ranking(value: Any) -> Ranking:
     dict), or a mapping variable -> signed difference."""
     if isinstance(value, Ranking):
         return value
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.sensitivity import SensitivityResult
 
     if isinstance(value, Mapping) and "variables" in value:
@@ -164,6 +167,7 @@ def measure_ranking(
 ) -> Ranking:
     """The paper's protocol through ``score(configs, episodes)`` (every config on the same seeds): others
     moderate, each variable at its easiest and hardest (and on a ``sweep``-point grid if >= 3)."""
+    # lazy: these pull in torch, which importing this module does not
     from marl_evo.evaluation.rollout import mean_interval
 
     moderate = ranges.moderate()

@@ -29,8 +29,12 @@ import numpy as np
 
 from marl_evo.config import EnvConfig
 from marl_evo.curriculum.base import EpisodeOutcome
-from marl_evo.policies.registry import RobotPolicy, TorchPolicy
-from marl_evo.threads import current_threads, restore_threads
+from marl_evo.evaluation.rollout import EpisodeRecord, run_seeds
+from marl_evo.executors import run_chunks
+from marl_evo.policies.registry import RobotPolicy, TorchPolicy, build_actor, load
+from marl_evo.threads import current_threads, limit_threads, restore_threads
+from marl_evo.world.placement import PlacementError
+from marl_evo.world.scenario import build_scenario
 
 __all__ = ["CallablePolicy", "PolicyScorer", "placeable_seeds", "score_chunk"]
 
@@ -74,7 +78,6 @@ def _materialise(portable: dict[str, Any], config: EnvConfig) -> RobotPolicy:
     if "object" in portable:
         return portable["object"]
     if "spec" in portable:
-        from marl_evo.policies.registry import load
 
         return load(portable["spec"], config)
     t = portable["torch"]
@@ -82,7 +85,6 @@ def _materialise(portable: dict[str, Any], config: EnvConfig) -> RobotPolicy:
     if policy is None:
         import torch
 
-        from marl_evo.policies.registry import build_actor
 
         actor = build_actor(t["meta"])
         actor.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in t["weights"].items()})
@@ -94,9 +96,6 @@ def _materialise(portable: dict[str, Any], config: EnvConfig) -> RobotPolicy:
 
 def score_chunk(task: dict[str, Any]) -> list[dict[str, Any]]:
     """One config's scoring episodes (in any process), as plain records in seed order."""
-    from marl_evo.evaluation.rollout import run_seeds
-    from marl_evo.threads import limit_threads
-    from marl_evo.world.placement import PlacementError
 
     limit_threads(1)
     config = EnvConfig.from_dict(task["config"])
@@ -117,8 +116,6 @@ def score_chunk(task: dict[str, Any]) -> list[dict[str, Any]]:
 def placeable_seeds(config: EnvConfig, seeds: Sequence[int], map_pool: int | None = None) -> list[int]:
     """``seeds`` with every seed whose agents cannot be placed apart in ``config`` replaced by the next
     seed after the block that can (in order, `PLACEMENT_TRIES` tries each)."""
-    from marl_evo.world.placement import PlacementError
-    from marl_evo.world.scenario import build_scenario
 
     out, spare = [], max(seeds) + 1
     for seed in seeds:
@@ -163,8 +160,6 @@ class PolicyScorer:
         self.policy = policy
 
     def __call__(self, configs: Sequence[EnvConfig], episodes_per_config: int, seed: int) -> list[list[EpisodeOutcome]]:
-        from marl_evo.evaluation.rollout import EpisodeRecord
-        from marl_evo.executors import run_chunks
 
         configs = list(configs)
         if isinstance(episodes_per_config, bool) or not isinstance(episodes_per_config, int) or episodes_per_config < 1:

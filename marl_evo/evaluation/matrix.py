@@ -25,8 +25,11 @@ from marl_evo.config import EnvConfig, paper_ranges
 from marl_evo.evaluation.plan import EvalPoint, Protocol, check_points, run_plan
 from marl_evo.evaluation.report import save_figure, write_report_files
 from marl_evo.evaluation.rollout import summarize
+from marl_evo.oracle import ReactivePedestrians, summarize_ceilings
+from marl_evo.oracle.store import kept_ceilings
 from marl_evo.plain_json import json_safe
 from marl_evo.policies.registry import spec_label
+from marl_evo.world.scenario import SCRIPTED_WALKERS
 
 __all__ = ["MIX", "MatrixResult", "label", "run_matrix", "write_report"]
 
@@ -126,9 +129,6 @@ def run_matrix(
 
 def _column_ceiling(config: EnvConfig, protocol: Protocol, column: str | None) -> Mapping[str, Any] | None:
     """The ceiling of a column's episodes; None for pedestrians that may react to the robot."""
-    from marl_evo.oracle import ReactivePedestrians, summarize_ceilings
-    from marl_evo.oracle.store import kept_ceilings
-    from marl_evo.world.scenario import SCRIPTED_WALKERS
 
     if column is not None and column not in SCRIPTED_WALKERS:
         return None

@@ -25,7 +25,8 @@ from typing import Any
 from marl_evo.config import EnvConfig
 from marl_evo.evaluation.rollout import EpisodeRecord, limit_threads, run_seeds
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
-from marl_evo.policies.registry import RobotPolicy, load
+from marl_evo.policies.registry import ORACLE, RobotPolicy, load, split_navigator
+from marl_evo.world.scenario import SCRIPTED_WALKERS
 
 __all__ = ["EvalPoint", "Protocol", "check_points", "make_chunks", "run_chunk", "run_plan"]
 
@@ -120,8 +121,6 @@ def check_points(points: Sequence[EvalPoint]) -> dict[str, RobotPolicy]:
 
 def _check_oracle(robot: str, pedestrians: str | None) -> None:
     """The oracle drives the walkers' known future: pedestrians that may react to the robot have none."""
-    from marl_evo.policies.registry import ORACLE, split_navigator
-    from marl_evo.world.scenario import SCRIPTED_WALKERS
 
     if split_navigator(robot)[1] == ORACLE and pedestrians is not None and pedestrians not in SCRIPTED_WALKERS:
         raise ValueError(

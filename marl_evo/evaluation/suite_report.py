@@ -7,7 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from marl_evo.evaluation.report import save_figure
+from marl_evo.evaluation.rollout import wilson_interval
 from marl_evo.policies.registry import spec_label
+from marl_evo.render.episode import draw_waypoints
 
 __all__ = ["json_ready", "plot", "plot_examples", "to_markdown", "write_gifs"]
 
@@ -15,7 +18,6 @@ __all__ = ["json_ready", "plot", "plot_examples", "to_markdown", "write_gifs"]
 def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
     """The table's last row: each policy's success over all runs of all cells [95% Wilson], its
     collisions per the paper's run count, and the mean of the paper's figures."""
-    from marl_evo.evaluation.rollout import wilson_interval
 
     per, rows = result["paper_runs"], result["rows"]
     cells = ["**all**"] + ([""] if multi_goal else []) + [""]
@@ -106,7 +108,6 @@ def plot(result: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from marl_evo.evaluation.report import save_figure
 
     rows = result["rows"]
     specs = result["policies"]
@@ -144,8 +145,6 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from marl_evo.evaluation.report import save_figure
-    from marl_evo.render.episode import draw_waypoints
 
     rows = result["rows"]
     cols = min(5, len(rows))

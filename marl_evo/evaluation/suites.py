@@ -42,7 +42,9 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
 from marl_evo.executors import ChunkStore, fingerprint
+from marl_evo.oracle.ceiling import ORACLE_VERSION, scenario_ceilings, summarize_ceilings
 from marl_evo.policies.registry import GA3C_PREFIX, RobotPolicy, load, split_navigator
+from marl_evo.render.episode import EpisodeRecorder
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal
 from marl_evo.world.state import ROBOT
@@ -224,7 +226,6 @@ def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], 
     if trace is not None and record < e:
         log(int(np.flatnonzero(slot == record)[0]))
         if gif_size is not None:
-            from marl_evo.render.episode import EpisodeRecorder
 
             recorder = EpisodeRecorder(sim, env=int(np.flatnonzero(slot == record)[0]), size=gif_size)
 
@@ -335,7 +336,6 @@ def _example_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 def _task_ceiling(task: _Task, done: Mapping[str, Any], store: ChunkStore | None) -> dict[str, Any]:
     """The ceiling of a task's runs (kept in the store like a policy's results): its summary and every
     run's ``solvable``."""
-    from marl_evo.oracle.ceiling import ORACLE_VERSION, scenario_ceilings, summarize_ceilings
 
     key = f"{task.cell.name}|goal {task.goal}|ceiling|oracle {ORACLE_VERSION}"
     if key in done:

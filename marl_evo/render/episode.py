@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_evo.render.maps import draw_map
 from marl_evo.world.state import ROBOT
 
 
@@ -108,7 +109,6 @@ def draw_frame(world_map, history: list[FrameData], size: int = 480) -> np.ndarr
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle
 
-    from marl_evo.render.maps import draw_map
 
     f = history[-1]
     fig = Figure(figsize=(size / 100, size / 100), dpi=100)

@@ -11,6 +11,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from marl_evo.config import paper_ranges
+from marl_evo.maps import generate_map
+from marl_evo.maps.base import polygons_of
+
 if TYPE_CHECKING:
     from marl_evo.config import VariableRanges
     from marl_evo.maps.base import Map
@@ -56,7 +60,6 @@ def draw_map(
     from matplotlib.collections import LineCollection
     from matplotlib.patches import PathPatch, Rectangle
 
-    from marl_evo.maps.base import polygons_of
 
     x0, y0, x1, y1 = map.bounds
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=OCCUPIED_COLOUR, edgecolor="none", zorder=0))
@@ -131,8 +134,6 @@ def save_gallery(out: str | Path, ranges: VariableRanges | None = None, seed: in
     at ``ranges.moderate()``, every panel of a row built from the same ``seed`` and drawn at the same
     scale. ``out`` is a PNG path, or a folder to write ``map_gallery.png`` into. Returns the path.
     """
-    from marl_evo.config import paper_ranges
-    from marl_evo.maps import generate_map
 
     if ranges is None:
         ranges = paper_ranges()

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from marl_evo.evaluation.report import save_figure
 from marl_evo.evaluation.rollout import mean_interval
 from marl_evo.plain_json import json_safe
 from marl_evo.policies.registry import spec_label
@@ -198,7 +199,6 @@ def plot_curves(data: Mapping[str, Any], path: str | Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from marl_evo.evaluation.report import save_figure
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for m in data["study"]["methods"]:

@@ -25,9 +25,16 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.config import load_toml
+from marl_evo.curriculum.log import LOG_NAME, read_log
+from marl_evo.curriculum.scorer import score_chunk
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
+from marl_evo.oracle.store import kept_ceilings
+from marl_evo.policies import load
 from marl_evo.study.config import Method, StudyConfig, merge_tables
+from marl_evo.study.report import build_report, write_report
 from marl_evo.study.sets import EvalSet, evaluation_sets
+from marl_evo.training import checkpoints, train
+from marl_evo.training.curriculum import training_steps
 
 __all__ = ["checkpoint_steps", "run_study", "training_config", "validation_checkpoints"]
 
@@ -69,8 +76,6 @@ def run_dir(out: Path, method: str, seed: int) -> Path:
 def train_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One (method, seed) training (in any process); resumes a killed run. Returns its step counts and
     wall time (summed over resumed parts)."""
-    from marl_evo.training import train
-    from marl_evo.training.curriculum import training_steps
 
     folder = Path(task["folder"])
     t0 = time.perf_counter()
@@ -87,7 +92,6 @@ def train_task(task: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _checkpoint_iterations(folder: Path) -> list[int]:
-    from marl_evo.training import checkpoints
 
     return [it for it, _ in checkpoints(folder)]
 
@@ -97,7 +101,6 @@ def _scoring_steps(folder: Path, step: int) -> int:
     or before it. A record's ``step`` counts training *and* the scoring before that update (the record's
     own ``scoring_steps`` include the update's), so its training step is ``step`` less the scoring steps
     of the record before it."""
-    from marl_evo.curriculum.log import LOG_NAME, read_log
 
     path = folder / LOG_NAME
     if not path.exists():
@@ -113,8 +116,6 @@ def _scoring_steps(folder: Path, step: int) -> int:
 def checkpoint_steps(folder: Path, config: Mapping[str, Any]) -> list[tuple[int, int, Path]]:
     """(iteration, environment steps including scoring, path) of every checkpoint of a run (``model_IT.pt``
     holds IT + 1 completed iterations)."""
-    from marl_evo.training import checkpoints
-    from marl_evo.training.curriculum import training_steps
 
     out = []
     for it, path in checkpoints(folder):
@@ -152,7 +153,6 @@ def evaluate(policies: Mapping[str, str], sets: Sequence[EvalSet], store_path: P
              ) -> dict[str, dict[str, dict[str, list[dict[str, Any]]]]]:
     """``{policy key: {set: {config key: [episode record dicts]}}}``: every policy on every config of
     every set (``policies``: key -> spec), one chunk per (policy, config), saved to ``store_path``."""
-    from marl_evo.curriculum.scorer import score_chunk
 
     tasks, weights = {}, {}
     for pkey, spec in policies.items():
@@ -198,7 +198,6 @@ def _check_baselines(study: StudyConfig, baselines: Mapping[str, str]) -> None:
     """Every baseline loads now, not after hours of training (a missing file is named)."""
     import warnings
 
-    from marl_evo.policies import load
 
     for label, spec in baselines.items():
         try:
@@ -214,7 +213,6 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
     """Run (or resume) the study into ``out``; returns the report's data (also written there)."""
     import sys
 
-    from marl_evo.study.report import build_report, write_report
 
     stream = stream or sys.stdout
     baselines = {f"baseline:{b}": _resolve_spec(study, b) for b in study.baselines}
@@ -274,7 +272,6 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
 
 def test_ceilings(sets: Sequence[EvalSet], cache: Path, say: Any = None) -> dict[str, dict[str, list]]:
     """The ceiling of every episode of the test sets (`marl_evo.oracle`), kept in ``cache``."""
-    from marl_evo.oracle.store import kept_ceilings
 
     if say is not None:
         say(f"ceiling: {sum(s.episodes for s in sets)} test episodes")

@@ -13,8 +13,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from marl_evo.evaluation.rollout import mean_interval, wilson_interval
 from marl_evo.executors import ChunkStore
-from marl_evo.study.report import SET_TITLES
+from marl_evo.study.report import SET_TITLES, set_metrics
+from marl_evo.training.checkpoint import export_policy
 
 __all__ = ["UNIFORM", "choose_shipped", "ship"]
 
@@ -52,8 +54,6 @@ def _episodes(test_records: Mapping[str, Any], key: str, set_name: str) -> list[
 
 
 def _figures(records: list[Mapping[str, Any]], by_config: Mapping[str, Any]) -> dict[str, Any]:
-    from marl_evo.evaluation.rollout import mean_interval, wilson_interval
-    from marl_evo.study.report import set_metrics
 
     n = len(records)
     success = sum(1 for r in records if r["reached"] and r["wall_collisions"] + r["pedestrian_collisions"] == 0)
@@ -126,7 +126,6 @@ def read_test(study_out: str | Path) -> dict[str, dict[str, dict[str, list[dict[
 def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
     """Export the two policies of a finished study (its ``study.json`` and ``test.jsonl``) into ``dest``
     with their model cards; returns the written files."""
-    from marl_evo.training.checkpoint import export_policy
 
     study_out, dest = Path(study_out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)

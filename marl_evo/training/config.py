@@ -20,7 +20,10 @@ from marl_evo import fields
 from marl_evo.config import EnvConfig, load_toml
 from marl_evo.controllers.action_codes import ACTION_KINDS
 from marl_evo.fields import check_keys
+from marl_evo.policies.registry import load as load_policy
 from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.training.curriculum import curriculum_config
+from marl_evo.training.imitation import resolve_teacher
 from marl_evo.vec_env import GOAL_KINDS
 
 __all__ = [
@@ -240,7 +243,6 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         _fail(source, "[actor] needs a distribution_cfg table (PPO samples actions from it)")
 
     if "teacher" in data:  # only when given: configs without it resolve (and resume) as before
-        from marl_evo.training.imitation import resolve_teacher
 
         if out["actions"] != "continuous" or out["learn_pedestrians"]:
             _fail(source, "[teacher] needs actions = 'continuous' and learn_pedestrians = false")
@@ -263,7 +265,6 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     check_int(source, "evaluation.seed", evaluation["seed"], 0)
     check_int(source, "evaluation.map_pool", evaluation["map_pool"], 0)
     if evaluation["pedestrian_policy"]:
-        from marl_evo.policies.registry import load as load_policy
 
         load_policy(str(evaluation["pedestrian_policy"]))  # fail early on a bad spec
     out["evaluation"] = evaluation
@@ -273,7 +274,6 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
 def check_curriculum(source: str, field: str, config: Mapping[str, Any]) -> None:
     """Fail (naming ``field``) unless ``config["curriculum"]`` is a readable curriculum file that fits
     the run: its ranges with the run's ``[env]`` as fixed parameters, no learning pedestrians."""
-    from marl_evo.training.curriculum import curriculum_config
 
     path = Path(config["curriculum"])
     if not path.is_file():

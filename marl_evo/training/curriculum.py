@@ -34,6 +34,9 @@ from typing import Any
 import numpy as np
 
 from marl_evo.config import DESIGN_VARIABLES, EnvConfig
+from marl_evo.curriculum import LOG_NAME, CurriculumLog, PolicyScorer, load_curriculum, make_curriculum
+from marl_evo.curriculum.plot import plot_curriculum
+from marl_evo.policies.registry import TorchPolicy, build_actor
 
 __all__ = ["CurriculumTraining", "curriculum_config", "record_scalars", "training_steps"]
 
@@ -54,7 +57,6 @@ def curriculum_config(config: Mapping[str, Any]) -> Any:
 
 @lru_cache(maxsize=32)
 def _parsed_curriculum(path: str, stamp: int | None, env: str) -> Any:
-    from marl_evo.curriculum import load_curriculum
 
     parsed = load_curriculum(path)
     base = EnvConfig.from_dict(json.loads(env))
@@ -110,7 +112,6 @@ class CurriculumTraining:
 
     def __init__(self, config: Mapping[str, Any], run_dir: Path, *, executor: str = "local", workers: int = 0,
                  address: str | None = None) -> None:
-        from marl_evo.curriculum import LOG_NAME, CurriculumLog, PolicyScorer, make_curriculum
 
         self.config = config
         seed = np.random.SeedSequence(int(config["seed"])).spawn(1)[0]
@@ -159,7 +160,6 @@ class CurriculumTraining:
         with torch's RNG forked, so building it draws nothing from the run's random stream)."""
         import torch
 
-        from marl_evo.policies.registry import TorchPolicy, build_actor
 
         if self._actor is None:
             with torch.random.fork_rng(devices=[]):
@@ -169,7 +169,6 @@ class CurriculumTraining:
 
     def plot(self, run_dir: Path) -> Path | None:
         """``curriculum.png`` from the run's log (None when it holds no record)."""
-        from marl_evo.curriculum.plot import plot_curriculum
 
         if not self.log.path.is_file() or not self.log.path.read_text(encoding="utf-8").strip():
             return None

@@ -16,6 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from marl_evo.config import load_toml
+from marl_evo.training.curriculum import training_steps
+from marl_evo.training.imitation import DIR_NAME, LOG_NAME, start_steps
+
 __all__ = ["plot_learning_curves", "training_curves"]
 
 
@@ -24,9 +28,6 @@ def training_curves(run_dir: str | Path) -> dict[str, Any]:
     episode means per iteration, steps after the imitation phase) and ``"imitation"``: its rounds."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from marl_evo.config import load_toml
-    from marl_evo.training.curriculum import training_steps
-    from marl_evo.training.imitation import DIR_NAME, LOG_NAME, start_steps
 
     run_dir = Path(run_dir)
     config = load_toml(run_dir / "config.toml")

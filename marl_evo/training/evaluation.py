@@ -10,7 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from marl_evo.config import EnvConfig
+from marl_evo.evaluation.rollout import evaluate, format_summary
 from marl_evo.plain_json import json_safe
+from marl_evo.policies.registry import load as load_policy
 
 __all__ = ["final_evaluation"]
 
@@ -18,8 +20,6 @@ __all__ = ["final_evaluation"]
 def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quiet: bool) -> None:
     """Evaluate ``run_dir/policy.pt`` as ``config["evaluation"]`` says (as ``wp+`` the policy when it trained
     on waypoints); the report goes to evaluation.json."""
-    from marl_evo.evaluation.rollout import evaluate, format_summary
-    from marl_evo.policies.registry import load as load_policy
 
     ev = config["evaluation"]
     env_config = EnvConfig.from_dict(config["env"])

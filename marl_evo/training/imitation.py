@@ -43,6 +43,16 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from marl_evo.config import EnvConfig
+from marl_evo.curriculum.simple import NoOptions, Uniform
+from marl_evo.executors import progress_bar
+from marl_evo.policies.registry import load as load_policy
+from marl_evo.policies.registry import read_policy_file
+from marl_evo.training.curriculum import curriculum_config
+from marl_evo.training.slots import CurriculumSlots
+from marl_evo.vec_env import CrowdVecEnv
+from marl_evo.world.state import ROBOT
+
 __all__ = ["TEACHER_KEYS", "imitation_steps", "normalised_actions", "resolve_teacher", "run_imitation"]
 
 TEACHER_KEYS: dict[str, Any] = {
@@ -95,7 +105,6 @@ def resolve_teacher(source: str, data: Any) -> dict[str, Any]:
         out[key] = float(v)
     if out["bc_steps"] == 0 and out["dagger_rounds"] == 0:
         raise ValueError(f"{source}: [teacher] with bc_steps = 0 and dagger_rounds = 0 imitates nothing")
-    from marl_evo.policies.registry import load as load_policy
 
     spec = out["policy"]
     try:
@@ -148,14 +157,9 @@ def _imitation_env(config: Mapping[str, Any], round_index: int) -> Any:
     seed stream of its own (from the run seed and the round), no prefetching. Each round starts fresh,
     so a resumed phase draws the same episodes as an uninterrupted one."""
     seed = np.random.SeedSequence([int(config["seed"]), SEED_SALT, int(round_index)])
-    from marl_evo.config import EnvConfig
-    from marl_evo.training.slots import CurriculumSlots
-    from marl_evo.vec_env import CrowdVecEnv
 
     curriculum = None
     if config.get("curriculum"):
-        from marl_evo.curriculum.simple import NoOptions, Uniform
-        from marl_evo.training.curriculum import curriculum_config
 
         ranges = curriculum_config(config).ranges
         curriculum = Uniform(NoOptions(), ranges, seed.spawn(1)[0])
@@ -185,7 +189,6 @@ def _collect(env: Any, actor: Any, teacher: Any, key: str, steps: int, beta: flo
              progress: Any) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """``steps`` environment steps with the mixture (teacher with probability ``beta`` per environment and
     step, else the student): the actor's inputs and the teacher's normalised actions on every state."""
-    from marl_evo.world.state import ROBOT
 
     sim = env.sim
     e = sim.num_envs
@@ -273,7 +276,6 @@ def run_imitation(config: Mapping[str, Any], run_dir: Path, actor: Any, meta: Ma
                   quiet: bool = False) -> int:
     """Run (or resume) the config's imitation on ``actor`` in place; returns its environment steps.
     ``meta`` is the run's policy description (for ``student.pt``)."""
-    from marl_evo.policies.registry import load as load_policy
 
     teacher_cfg = config["teacher"]
     folder = Path(run_dir) / DIR_NAME
@@ -289,7 +291,6 @@ def run_imitation(config: Mapping[str, Any], run_dir: Path, actor: Any, meta: Ma
     lines = log_path.read_text(encoding="utf-8").splitlines()[:done] if log_path.is_file() else []
     log_path.write_text("".join(line + "\n" for line in lines), encoding="utf-8")
     if done < len(steps):
-        from marl_evo.executors import progress_bar
 
         teacher = load_policy(str(teacher_cfg["policy"]), None).as_controller()
         data = [np.load(folder / f"round_{k}.npz") for k in range(done)]
@@ -331,7 +332,6 @@ def start_steps(config: Mapping[str, Any]) -> int:
     """Environment steps that made the run's starting weights: its own imitation's, or those that the
     policy file named by ``init`` records (``environment_steps``; 0 where it records none)."""
     if config.get("init"):
-        from marl_evo.policies.registry import read_policy_file
 
         meta, _ = read_policy_file(Path(config["init"]), str(config["init"]))
         return int(meta.get("environment_steps", 0))
@@ -341,7 +341,6 @@ def start_steps(config: Mapping[str, Any]) -> int:
 def load_start(config: Mapping[str, Any], actor: Any) -> None:
     """Load the actor weights of the policy file named by ``init`` into ``actor`` (a one-line error when
     the file's model is not the config's)."""
-    from marl_evo.policies.registry import read_policy_file
 
     meta, state = read_policy_file(Path(config["init"]), str(config["init"]))
     try:

@@ -21,6 +21,7 @@ import tomli_w
 import torch
 
 from marl_evo.config import EnvConfig, load_toml
+from marl_evo.policies.tf_checkpoint import index_path
 from marl_evo.threads import limit_threads
 from marl_evo.training.checkpoint import export_policy, policy_meta, resume, runner_class
 from marl_evo.training.config import (
@@ -37,6 +38,8 @@ from marl_evo.training.evaluation import final_evaluation
 from marl_evo.training.features import FeatureCache
 from marl_evo.training.imitation import load_start, run_imitation, start_steps
 from marl_evo.training.progress import Progress
+from marl_evo.training.slots import CurriculumSlots
+from marl_evo.vec_env import CrowdVecEnv
 
 __all__ = ["build_env", "train"]
 
@@ -47,8 +50,6 @@ class _BudgetReached(Exception):
 
 def build_env(config: Mapping[str, Any], curriculum: Any = None):
     """The training environment of a resolved config (its slots' episodes from ``curriculum``, if any)."""
-    from marl_evo.training.slots import CurriculumSlots
-    from marl_evo.vec_env import CrowdVecEnv
 
     return CrowdVecEnv(
         EnvConfig.from_dict(config["env"]),
@@ -67,7 +68,6 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
 def _check_start_checkpoints(resolved: Mapping[str, Any]) -> None:
     """A model's start checkpoint (a TensorFlow prefix: PATH.index beside it) must exist before the run
     folder is written, so a missing one leaves nothing behind."""
-    from marl_evo.policies.tf_checkpoint import index_path
 
     for name in ("actor", "critic"):
         prefix = resolved.get(name, {}).get("checkpoint")

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from concurrent.futures import Future
 
 from marl_evo.config import EnvConfig
+from marl_evo.executors import process_pool
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map
 
 CHUNK = 32
@@ -44,7 +45,6 @@ class ScenarioPrefetcher:
     def __init__(self, pedestrian_controller: str | None, map_pool: int, ahead: int = 1024) -> None:
         if not map_pool:
             raise ValueError("ScenarioPrefetcher needs a map pool (maps are taken from the local cache)")
-        from marl_evo.executors import process_pool
 
         self.pedestrian_controller = pedestrian_controller
         self.map_pool = int(map_pool)
