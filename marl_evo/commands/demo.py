@@ -225,7 +225,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "minutes on two cores; rerunning resumes.",
     )
     p.add_argument("--out", default="marl-evo-demo", help="output folder (default: marl-evo-demo)")
-    p.add_argument("--ga3c", default=None, help="GA3C-CADRL checkpoint prefix (default: look in ../shared/ga3c_cadrl)")
+    p.add_argument("--ga3c", default=None, help="GA3C-CADRL checkpoint prefix (default: look in $MARL_EVO_SHARED/ga3c_cadrl/, else ../shared/ga3c_cadrl/ or ./shared/ga3c_cadrl/ from the working directory)")
     p.add_argument("--no-ga3c", action="store_true", help="leave GA3C-CADRL out")
     p.add_argument("--quick", action="store_true", help="tiny sizes (seconds; for checking the set-up)")
     add_executor_arguments(p)
