@@ -15,7 +15,7 @@ CROWDED = paper_ranges().base.replace(
     room_number=1, room_size=0.5004229768435964, corridor_width=0.7224306626010872, convexity=4.0,
     pedestrian_number=24, pedestrian_speed=1.09, pedestrian_policy=0.359, lidar_beams=36, time_limit=3.0,
 )
-SEEDS = list(range(2**31, 2**31 + 10))
+SEEDS = list(range(2**31 + 5, 2**31 + 8))  # the middle one cannot place the crowd apart
 
 
 def test_unplaceable_seeds_are_replaced_in_order():

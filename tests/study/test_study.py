@@ -161,16 +161,19 @@ def test_evaluation_modes_are_checked_and_default_to_the_training_goal(tmp_path)
 
 
 def test_quick_waypoint_study_tests_each_mode(tmp_path):
+    from dataclasses import replace
+
     study = load_study(REPO / "curricula" / "study_waypoint.toml").quick()
     assert [(m.name, m.goal, m.modes) for m in study.methods] == [
         ("uniform", "goal", ("plain", "wp+")), ("uniform_waypoint", "waypoint", ("wp+",))]
+    study = replace(study, seeds=study.seeds[:1])  # the modes, not the seeds, are under test here
     data = run_study(study, tmp_path, workers=0, quiet=True)
     assert list(data["methods"]) == ["uniform", "uniform (wp+)", "uniform_waypoint"]
     keys = {json.loads(line)["key"].split("|")[0] for line in (tmp_path / "test.jsonl").read_text().splitlines()[1:]}
     plain = [k for k in keys if k.startswith("uniform/") and "#" not in k]
     # the same chosen checkpoints, alone and inside the navigator; the waypoint runs only inside it
-    assert len(plain) == 2 and sorted(k + "#wp+" for k in plain) == sorted(k for k in keys if k.endswith("#wp+"))
-    assert len([k for k in keys if k.startswith("uniform_waypoint/")]) == 2
+    assert len(plain) == 1 and sorted(k + "#wp+" for k in plain) == sorted(k for k in keys if k.endswith("#wp+"))
+    assert len([k for k in keys if k.startswith("uniform_waypoint/")]) == 1
     for key, run in data["runs"].items():
         assert ("test wp+" in run) == key.startswith("uniform/")
     assert "| uniform (wp+) |" in (tmp_path / "curriculum.md").read_text()
