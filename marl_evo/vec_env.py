@@ -18,7 +18,7 @@ observation of kind "full" or "ga3c", float32). Rewards are the per-step PerfSco
 progress shaping (`marl_evo.reward`), float32 of shape (num_envs,). Actions are "continuous" (two
 floats in [-1, 1]: speed = v_pref (a0 + 1) / 2, heading change = max_turn a1) or "discrete" (one
 float, an index into `GA3C_ACTIONS`, speed scaled by the agent's preferred speed); see
-`marl_evo.policies.rsl_models`.
+`marl_evo.controllers.action_codes`.
 
 ``extras["time_outs"]`` marks truncations; ``extras["log"]`` holds, for the robot episodes that ended
 in that step, one value per episode (the logger averages them over an iteration): success (goal
