@@ -119,11 +119,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "evaluate",
         help="evaluate a policy over seeded episodes (success, collisions, PerfScore, 95%% intervals)",
         description="Run the policy over episodes with seeds SEED..SEED+N-1 (batched; the results do not "
-        "depend on --num-envs). Collisions are counted as events and do not end an episode. A policy is a "
-        "scripted controller name (straight, static, ...), ga3c-cadrl:PATH_PREFIX, or a run folder / .pt "
-        "checkpoint of `marl-evo train`.",
+        "depend on --num-envs). Collisions are counted as events and do not end an episode (--episode-end "
+        "collision ends them). A policy is a controller name (straight, mpc, predictive, oracle, ...), "
+        "ga3c-cadrl:PATH_PREFIX, or a run folder / .pt checkpoint of `marl-evo train`; wp+SPEC drives any "
+        "of them to the waypoints of the hierarchical navigator (e.g. wp+mpc, wp+policies/ppo_rooms.pt).",
     )
-    p.add_argument("--policy", required=True, help="the robot's policy spec")
+    p.add_argument("--policy", required=True,
+                   help="the robot's policy spec, e.g. mpc, wp+mpc, wp+policies/ppo_rooms.pt, ga3c-cadrl:PREFIX")
     p.add_argument("--config", default=None, action="append",
                    help="EnvConfig TOML; repeat for several configs, each evaluated on the same seeds "
                    "(default: the built-in defaults)")
