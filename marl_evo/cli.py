@@ -136,10 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="measure the speed of maps, geometry and simulation, print a table",
                        description="Measure on this machine: maps per second, lidar and clearance kernels, "
-                       "PettingZoo and batched env-steps per second. Prints a Markdown table.")
+                       "PettingZoo and batched env-steps per second, PPO training and its learner, evaluation, the "
+                       "solvability oracle, and training beside busy processes. Prints a Markdown table.")
     p.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in seconds)")
     p.add_argument("--only", default=None,
-                   help="comma-separated sections: maps, geometry, simulation, learning, evaluation, oracle")
+                   help="comma-separated sections: maps, geometry, simulation, learning, evaluation, oracle, load "
+                   "(training alone and beside one busy loop per core)")
     p.add_argument("--threads", type=int, default=1,
                    help="numba and torch threads (default: 1, which is faster on a busy 2-core machine; "
                    "0 leaves the libraries' defaults)")
