@@ -35,7 +35,7 @@ import torch
 
 from marl_evo.config import EnvConfig
 from marl_evo.controllers import Controller, PolicyController, controller_names, make_controller
-from marl_evo.controllers.action_codes import decode_actions
+from marl_evo.controllers.action_codes import decode_actions, decode_discrete
 from marl_evo.oracle.navigator import OracleController
 from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.planning.predictive import PredictivePlanner
@@ -171,8 +171,6 @@ class GA3CPolicy(RobotPolicy):
         self.observation = "ga3c"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        from marl_evo.policies.rsl_models import decode_discrete  # lazy: rsl_models loads rsl_rl (seconds)
-
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
         with torch.inference_mode():
             index = self.net.act(x).numpy()
