@@ -30,7 +30,6 @@ def _config(path: str | None) -> EnvConfig:
 
 
 def cmd_maps(args: argparse.Namespace) -> int:
-
     ranges = paper_ranges() if args.ranges is None else VariableRanges.from_toml(args.ranges)
     out = save_gallery(args.out, ranges, seed=args.seed, n=args.n)
     print(f"wrote {out}")
@@ -38,7 +37,6 @@ def cmd_maps(args: argparse.Namespace) -> int:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
-
     config = _config(args.config)
     world_map = generate_map(config, args.seed)
     title = f"{config.map_family}, seed {args.seed}: " + ", ".join(f"{k}={v}" for k, v in list(config.variables().items())[:4])
@@ -49,7 +47,6 @@ def cmd_map(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
-
 
     config = _config(args.config).replace(end_on_collision=False)  # as in evaluation: collisions go on
     if args.robot == "random":
@@ -74,10 +71,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-
     sections = None if args.only is None else [s.strip() for s in args.only.split(",") if s.strip()]
     if args.threads > 0:
-
         limit_threads(args.threads)
     rows = run(sections, quick=args.quick)
     print(format_table(rows))

@@ -190,7 +190,6 @@ class CrowdNavParallelEnv(ParallelEnv):
         self._episode_seed = episode_seed
         self._episode = {a: {"perfscore": 0.0, "wall_collisions": 0, "pedestrian_collisions": 0} for a in self.agents}
         if self._recorder is not None or self.render_mode is not None:
-
             self._recorder = EpisodeRecorder(self.sim, env=0)
         obs = self._observations(self.agents)
         dynamic = self.sim.state.pair_clearance[0].min(axis=1)

@@ -119,7 +119,6 @@ def _init_worker() -> None:
         # numba reads this once; changing it after its threads started raises, so only before import
         os.environ["NUMBA_NUM_THREADS"] = "1"
     if "torch" in sys.modules or "numba" in sys.modules:
-
         limit_threads(1)
 
 

@@ -11,9 +11,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["GA3C_CHECKPOINT", "find_ga3c"]
+__all__ = ["GA3C_CHECKPOINT", "GA3C_WHERE", "find_ga3c"]
 
 GA3C_CHECKPOINT = "network_01900000"
+GA3C_WHERE = (f"get {GA3C_CHECKPOINT}.index and {GA3C_CHECKPOINT}.data-00000-of-00001 from "
+              "mit-acl/gym-collision-avoidance (gym_collision_avoidance/envs/policies/GA3C_CADRL/checkpoints/IROS18/) "
+              "into ../shared/ga3c_cadrl/ or $MARL_EVO_SHARED/ga3c_cadrl/, or pass --ga3c PREFIX")
+"""Where to get the checkpoint and where to put it, in one line (for messages)."""
 
 
 def find_ga3c(explicit: str | None = None) -> str | None:

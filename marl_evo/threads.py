@@ -7,9 +7,9 @@ Parallelism then comes from processes (`marl_evo.executors`).
 
 The order matters: torch and numba share one OpenMP runtime (the first ``libgomp.so.1`` loaded, torch's),
 and numba launching its thread pool sets that runtime's thread count to numba's pool size; torch, once it
-has read its count, follows. Set after torch, numba's first ``set_num_threads`` put torch back on 2 threads, so every training run went on with
-torch's update on 2 spinning threads: 10x slower beside two busy processes instead of 2x. numba goes
-first, torch second, and the result is checked.
+has read its count, follows. Set after torch, numba's first ``set_num_threads`` could put torch back on 2
+threads: the demo's training ran its updates on 2 threads that wait for each other, 6x slower beside two
+busy processes instead of 2x. numba goes first, torch second, and the result is checked.
 """
 
 from __future__ import annotations

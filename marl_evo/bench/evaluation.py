@@ -86,7 +86,6 @@ def pool_episodes_per_second(spec: str, episodes: int, workers: int) -> tuple[fl
 def replan_seconds(plans: int) -> tuple[float, float]:
     """(median seconds per plan, plan length [m]): plans from ``plans`` start points near the 9-room
     cell's longest path's start to its goal (each start new, so none is remembered)."""
-
     config = paper_ranges().moderate().replace(room_number=9, pedestrian_number=0)
     clearance = config.robot_radius + 0.1
     world = map_from_walls(cached_map(config, 0).walls)

@@ -62,7 +62,6 @@ def ppo_runner(num_envs: int, steps: int, observation: str = "full", actions: st
             prefetch: bool = True):
     from rsl_rl.runners import OnPolicyRunner
 
-
     env = CrowdVecEnv(ARENA, num_envs, seed=0, observation=observation, actions=actions, map_pool=8, prefetch=prefetch)
     actor, critic = default_models(observation, actions)
     if checkpoint is not None:
@@ -129,7 +128,6 @@ def curriculum_run(curriculum: str | None, env: dict, num_envs: int, steps: int,
     before it); the seconds of the timed iterations, the curriculum's own and the scoring ones."""
     import tempfile
 
-
     cfg = {
         "seed": 0, "num_envs": num_envs, "iterations": iterations + 1, "map_pool": 8, "prefetch": False,
         "env": env, "runner": {"num_steps_per_env": steps, "save_interval": 1000},
@@ -181,7 +179,6 @@ def curriculum_rows(quick: bool = False, *, curricula: dict[str, str] | None = N
     """The curriculum rows (module docstring). ``curricula`` (name -> curriculum TOML; default: the
     shipped files), ``env`` (the fixed parameters; default: the paper ranges') and the sizes may be
     given, e.g. to test the rows at tiny sizes."""
-
     root = Path(__file__).resolve().parents[2] / "curricula"
     names = ("uniform", "fixed_hardest", "ect", "population", "learnability")
     curricula = curricula or {n: str(root / f"{n}.toml") for n in names}
@@ -222,7 +219,6 @@ def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONF
                        steps: int | None = None, repeats: int | None = None) -> list[Row]:
     """The feature-cache rows (module docstring): a training config's learner alone with its model's fixed
     features cached per sample and computed in every pass (median of ``repeats`` updates each)."""
-
     num_envs = num_envs or (16 if quick else 64)
     steps = steps or (16 if quick else 32)
     repeats = repeats or (2 if quick else 5)
@@ -266,7 +262,6 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
     its learner alone, with the fixed features computed once per observation (the actor's ``policy`` and
     the critic's ``critic`` groups are the same observation) and once per group (the earlier way); the
     two alternate in one run."""
-
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 1 if quick else 3
     resolved = load_training_config(config)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import torch
 
@@ -56,6 +58,27 @@ class BusyLoops:
                 p.terminate()
 
 
+def _alone_and_beside(seconds_per_sample: Callable[[], float], cores: int, repeats: int) -> tuple[float, float]:
+    """Samples per second alone and beside ``cores`` busy loops, best of ``repeats`` alternating runs (so
+    that both see the same machine)."""
+    alone, beside = [], []
+    for _ in range(repeats):
+        alone.append(seconds_per_sample())
+        with BusyLoops(cores):
+            beside.append(seconds_per_sample())
+    return 1 / min(alone), 1 / min(beside)
+
+
+def _rows(what: str, alone: float, beside: float, cores: int, runnable: int) -> list[Row]:
+    """The three rows of one measurement; ``runnable`` processes of ours share the cores with the loops."""
+    fair = (runnable + cores) / cores
+    return [
+        (f"{what}, alone", alone, "samples/s"),
+        (f"the same beside {cores} busy loop(s)", beside, "samples/s"),
+        (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", alone / beside, "x"),
+    ]
+
+
 def rows(quick: bool = False) -> list[Row]:
     cores = os.cpu_count() or 1
     num_envs, steps = (16, 16) if quick else (64, 32)
@@ -63,44 +86,25 @@ def rows(quick: bool = False) -> list[Row]:
     batch = num_envs * steps
     torch.manual_seed(0)
     runner = ppo_runner(num_envs, steps, prefetch=True)
-    alone, beside = [], []
     try:
-        for _ in range(1 if quick else 2):  # alternating: both see the same machine
-            alone.append(time_learn(runner, iterations) / (iterations * batch))
-            with BusyLoops(cores):
-                beside.append(time_learn(runner, iterations) / (iterations * batch))
+        a, b = _alone_and_beside(lambda: time_learn(runner, iterations) / (iterations * batch), cores,
+                                 1 if quick else 2)
     finally:
         runner.env.close()
-    a, b = 1 / min(alone), 1 / min(beside)
-    fair = (2 + cores) / cores
-    out = [
-        (f"PPO end to end, {num_envs} envs x {steps} steps, alone", a, "samples/s"),
-        (f"the same beside {cores} busy loop(s)", b, "samples/s"),
-        (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", a / b, "x"),
-    ]
-    return out + curriculum_rows(quick, cores)
+    # the main loop and its prefetch worker: two runnable processes
+    return _rows(f"PPO end to end, {num_envs} envs x {steps} steps", a, b, cores, 2) + curriculum_rows(quick, cores)
 
 
 def curriculum_rows(quick: bool = False, cores: int | None = None) -> list[Row]:
     """A population-curriculum training run alone and beside ``cores`` busy loops (module docstring)."""
-    from pathlib import Path
-
-
     cores = cores or os.cpu_count() or 1
     population = str(Path(__file__).resolve().parents[2] / "curricula" / "population.toml")
     env = paper_ranges().base.to_dict()
     num_envs, steps, iterations = (16, 16, 2) if quick else (64, 32, 4)
-    alone, beside = [], []
-    for _ in range(1 if quick else 2):  # alternating: both see the same machine
+
+    def seconds_per_sample() -> float:
         r = curriculum_run(population, env, num_envs, steps, iterations)
-        alone.append(r["elapsed"] / r["samples"])
-        with BusyLoops(cores):
-            r = curriculum_run(population, env, num_envs, steps, iterations)
-            beside.append(r["elapsed"] / r["samples"])
-    a, b = 1 / min(alone), 1 / min(beside)
-    fair = (1 + cores) / cores
-    return [
-        (f"PPO with the population curriculum, {num_envs} envs x {steps} steps, alone", a, "samples/s"),
-        (f"the same beside {cores} busy loop(s)", b, "samples/s"),
-        (f"slowdown beside {cores} busy loop(s) (a fair share of {cores} core(s): {fair:.1f}x)", a / b, "x"),
-    ]
+        return r["elapsed"] / r["samples"]
+
+    a, b = _alone_and_beside(seconds_per_sample, cores, 1 if quick else 2)
+    return _rows(f"PPO with the population curriculum, {num_envs} envs x {steps} steps", a, b, cores, 1)

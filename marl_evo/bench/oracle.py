@@ -49,7 +49,6 @@ def rows(quick: bool = False):
 def predictive_step(quick: bool) -> float:
     """Seconds per step of the predictive planner driving the robot (one environment; the simulator's
     own step is timed apart and left out)."""
-
     config = paper_ranges().moderate().replace(end_on_collision=False)
     planner = PredictivePlanner()
     sim = CrowdSimulation(config, 1)  # the robot's actions come from the planner, called here

@@ -14,7 +14,6 @@ from marl_evo.threads import limit_threads
 
 
 def cmd_ceiling(args: argparse.Namespace) -> int:
-
     if args.episodes < 1:
         raise ValueError(f"--episodes {args.episodes}: expected a positive integer")
     if args.seed < 0:

@@ -32,7 +32,6 @@ def check_executor_arguments(args: argparse.Namespace) -> None:
     if args.address and args.executor != "ray":
         raise ValueError("--address is for --executor ray")
     if args.executor == "ray":
-
         import_ray()  # a clear error now, before any work, if Ray is not installed
 
 
@@ -45,7 +44,6 @@ def shipped_policies(root: str | Path | None = None) -> list[str]:
     """Trained checkpoints the project ships under ``policies/`` (run folders with a policy.pt, or .pt
     files), as policy specs that drive each as it was trained (``wp+`` for a waypoint-trained policy)."""
     from marl_evo.policies.registry import as_trained  # lazy: torch
-
 
     base = Path(root) if root is not None else Path(__file__).resolve().parents[2] / "policies"
     if not base.is_dir():

@@ -8,7 +8,6 @@ from marl_evo.curriculum.plot import plot_curriculum
 
 
 def cmd_curriculum_plot(args: argparse.Namespace) -> int:
-
     out = plot_curriculum(args.run, args.out)
     print(f"wrote {out}")
     return 0

@@ -28,7 +28,7 @@ from marl_evo.commands.common import (
 from marl_evo.config import load_toml, paper_ranges
 from marl_evo.curriculum.log import read_log
 from marl_evo.curriculum.registry import curriculum_class
-from marl_evo.shared_files import find_ga3c
+from marl_evo.shared_files import GA3C_WHERE, find_ga3c
 
 SIZES = {
     "default": {"maps": 20, "episodes": 200, "sweep": 5, "matrix_episodes": 50},
@@ -56,7 +56,6 @@ def curriculum_demo_config(out_dir: Path, quick: bool = False, source: Path = CU
     Its curriculum, with the demo's population options and absolute file paths, is written to
     ``out_dir/population.toml`` (a training config names its curriculum by path)."""
     import tomli_w
-
 
     size = CURRICULUM_SIZES["quick" if quick else "default"]
     config = load_toml(source)
@@ -168,9 +167,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 TIMES_NAME = "demo_times.jsonl"
 """One line per finished demo in its output folder: when, first or resumed run, wall time per part, load."""
-GA3C_WHERE = ("get network_01900000.index and network_01900000.data-00000-of-00001 from mit-acl/gym-collision-avoidance "
-              "(gym_collision_avoidance/envs/policies/GA3C_CADRL/checkpoints/IROS18/) into ../shared/ga3c_cadrl/ or "
-              "$MARL_EVO_SHARED/ga3c_cadrl/, or pass --ga3c PREFIX")
 
 
 def _record_times(out: Path, record: dict[str, Any]) -> list[dict[str, Any]]:
@@ -225,7 +221,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "minutes on two cores; rerunning resumes.",
     )
     p.add_argument("--out", default="marl-evo-demo", help="output folder (default: marl-evo-demo)")
-    p.add_argument("--ga3c", default=None, help="GA3C-CADRL checkpoint prefix (default: look in $MARL_EVO_SHARED/ga3c_cadrl/, else ../shared/ga3c_cadrl/ or ./shared/ga3c_cadrl/ from the working directory)")
+    p.add_argument("--ga3c", default=None,
+                   help="GA3C-CADRL checkpoint prefix (default: look in $MARL_EVO_SHARED/ga3c_cadrl/, else "
+                   "../shared/ga3c_cadrl/ or ./shared/ga3c_cadrl/ from the working directory)")
     p.add_argument("--no-ga3c", action="store_true", help="leave GA3C-CADRL out")
     p.add_argument("--quick", action="store_true", help="tiny sizes (seconds; for checking the set-up)")
     add_executor_arguments(p)

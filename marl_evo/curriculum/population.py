@@ -35,6 +35,7 @@ from marl_evo.curriculum.mutation import Genomes, MutationParams, mutate
 from marl_evo.curriculum.options import check_choice, check_int, check_number
 from marl_evo.curriculum.ranking import Ranking, as_ranking, measure_ranking
 from marl_evo.curriculum.registry import register_curriculum
+from marl_evo.plain_json import json_restore, json_safe
 
 __all__ = ["FITNESS", "Population", "PopulationOptions", "learnability"]
 
@@ -281,7 +282,7 @@ class Population(Curriculum):
             "since_generation": self.since_generation,
             "recent": {str(k): {"perfscore": np.array([r[0] for r in v], np.float64),
                                 "success": np.array([r[1] for r in v], bool)} for k, v in self.recent.items()},
-            "archive": [dict(e, values=_plain_values(e["values"])) for e in self.archive],
+            "archive": [dict(e, values=json_safe(e["values"])) for e in self.archive],
         }
 
     def _set_state(self, state: Mapping[str, Any]) -> None:
@@ -295,13 +296,5 @@ class Population(Curriculum):
         self.since_generation = int(state["since_generation"])
         self.recent = {int(k): [(float(p), bool(s)) for p, s in zip(v["perfscore"], v["success"])]
                        for k, v in state["recent"].items()}
-        self.archive = [dict(e, values=_restore_values(e["values"])) for e in state["archive"]]
+        self.archive = [dict(e, values=json_restore(e["values"])) for e in state["archive"]]
         self._configs = {}
-
-
-def _plain_values(values: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: ("inf" if isinstance(v, float) and math.isinf(v) else v) for k, v in values.items()}
-
-
-def _restore_values(values: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: (math.inf if v == "inf" else v) for k, v in values.items()}

@@ -78,13 +78,11 @@ def _materialise(portable: dict[str, Any], config: EnvConfig) -> RobotPolicy:
     if "object" in portable:
         return portable["object"]
     if "spec" in portable:
-
         return load(portable["spec"], config)
     t = portable["torch"]
     policy = _CACHE.get(t["digest"])
     if policy is None:
         import torch
-
 
         actor = build_actor(t["meta"])
         actor.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in t["weights"].items()})
@@ -96,7 +94,6 @@ def _materialise(portable: dict[str, Any], config: EnvConfig) -> RobotPolicy:
 
 def score_chunk(task: dict[str, Any]) -> list[dict[str, Any]]:
     """One config's scoring episodes (in any process), as plain records in seed order."""
-
     limit_threads(1)
     config = EnvConfig.from_dict(task["config"])
     policy = task["local"] if task.get("local") is not None else _materialise(task["policy"], config)
@@ -116,7 +113,6 @@ def score_chunk(task: dict[str, Any]) -> list[dict[str, Any]]:
 def placeable_seeds(config: EnvConfig, seeds: Sequence[int], map_pool: int | None = None) -> list[int]:
     """``seeds`` with every seed whose agents cannot be placed apart in ``config`` replaced by the next
     seed after the block that can (in order, `PLACEMENT_TRIES` tries each)."""
-
     out, spare = [], max(seeds) + 1
     for seed in seeds:
         for attempt in range(PLACEMENT_TRIES):
@@ -160,7 +156,6 @@ class PolicyScorer:
         self.policy = policy
 
     def __call__(self, configs: Sequence[EnvConfig], episodes_per_config: int, seed: int) -> list[list[EpisodeOutcome]]:
-
         configs = list(configs)
         if isinstance(episodes_per_config, bool) or not isinstance(episodes_per_config, int) or episodes_per_config < 1:
             raise ValueError(f"episodes_per_config = {episodes_per_config!r}: expected a positive integer")

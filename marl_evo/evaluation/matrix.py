@@ -129,7 +129,6 @@ def run_matrix(
 
 def _column_ceiling(config: EnvConfig, protocol: Protocol, column: str | None) -> Mapping[str, Any] | None:
     """The ceiling of a column's episodes; None for pedestrians that may react to the robot."""
-
     if column is not None and column not in SCRIPTED_WALKERS:
         return None
     seeds = list(range(protocol.seed, protocol.seed + protocol.episodes))

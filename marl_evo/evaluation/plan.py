@@ -121,7 +121,6 @@ def check_points(points: Sequence[EvalPoint]) -> dict[str, RobotPolicy]:
 
 def _check_oracle(robot: str, pedestrians: str | None) -> None:
     """The oracle drives the walkers' known future: pedestrians that may react to the robot have none."""
-
     if split_navigator(robot)[1] == ORACLE and pedestrians is not None and pedestrians not in SCRIPTED_WALKERS:
         raise ValueError(
             f"robot {robot!r} knows the pedestrians' future, which pedestrians driven by {pedestrians!r} do not "

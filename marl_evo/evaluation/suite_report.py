@@ -18,7 +18,6 @@ __all__ = ["json_ready", "plot", "plot_examples", "to_markdown", "write_gifs"]
 def _pooled_row(result: dict[str, Any], multi_goal: bool) -> list[str]:
     """The table's last row: each policy's success over all runs of all cells [95% Wilson], its
     collisions per the paper's run count, and the mean of the paper's figures."""
-
     per, rows = result["paper_runs"], result["rows"]
     cells = ["**all**"] + ([""] if multi_goal else []) + [""]
     solvable = [v for r in rows for v in (r.get("ceiling") or {}).get("solvable", [])]
@@ -108,7 +107,6 @@ def plot(result: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-
     rows = result["rows"]
     specs = result["policies"]
     paper = result["paper_methods"]
@@ -144,7 +142,6 @@ def plot_examples(result: dict[str, Any], path: Path, spec: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-
 
     rows = result["rows"]
     cols = min(5, len(rows))

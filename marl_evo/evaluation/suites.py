@@ -226,7 +226,6 @@ def _run(policy: RobotPolicy, config: EnvConfig, scenarios: Sequence[Scenario], 
     if trace is not None and record < e:
         log(int(np.flatnonzero(slot == record)[0]))
         if gif_size is not None:
-
             recorder = EpisodeRecorder(sim, env=int(np.flatnonzero(slot == record)[0]), size=gif_size)
 
     def frame(env: int) -> None:
@@ -336,7 +335,6 @@ def _example_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 def _task_ceiling(task: _Task, done: Mapping[str, Any], store: ChunkStore | None) -> dict[str, Any]:
     """The ceiling of a task's runs (kept in the store like a policy's results): its summary and every
     run's ``solvable``."""
-
     key = f"{task.cell.name}|goal {task.goal}|ceiling|oracle {ORACLE_VERSION}"
     if key in done:
         return done[key]

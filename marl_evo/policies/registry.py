@@ -35,7 +35,7 @@ import torch
 
 from marl_evo.config import EnvConfig
 from marl_evo.controllers import Controller, PolicyController, controller_names, make_controller
-from marl_evo.controllers.action_codes import decode_actions, decode_discrete
+from marl_evo.controllers.action_codes import decode_actions, decode_discrete, v_pref_from_observation
 from marl_evo.oracle.navigator import OracleController
 from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.planning.predictive import PredictivePlanner
@@ -186,8 +186,6 @@ class TorchPolicy(RobotPolicy):
     """
 
     def __init__(self, spec: str, actor: torch.nn.Module, meta: Mapping[str, Any]) -> None:
-        from marl_evo.policies.rsl_models import v_pref_from_observation  # lazy: it loads rsl_rl (seconds)
-
         self.spec = spec
         self.actor = actor.eval()
         self.meta = dict(meta)

@@ -1,4 +1,4 @@
-"""Models and distributions that plug into rsl-rl-lib (``class_name`` strings), and the action codes.
+"""Models and distributions that plug into rsl-rl-lib (``class_name`` strings).
 
 rsl-rl builds its actor and critic from ``{"class_name": ..., **kwargs}`` tables; every class here is
 reachable as ``"marl_evo.policies.rsl_models:NAME"``:
@@ -12,12 +12,7 @@ reachable as ``"marl_evo.policies.rsl_models:NAME"``:
   the goal in polar form, the agent's own state and the neighbour slots, each scaled by fixed
   constants, through an MLP. With a Gaussian distribution it gives continuous actions.
 
-Action codes (shared by `marl_evo.vec_env.CrowdVecEnv` and the policy registry):
-
-* "continuous": two floats per agent, each clipped to [-1, 1]: speed = v_pref * (a0 + 1) / 2,
-  heading change = max_turn * a1.
-* "discrete": one float, rounded to the nearest index into `GA3C_ACTIONS`: speed = fraction * v_pref,
-  heading change as listed.
+The action codes these models' outputs are decoded with are `marl_evo.controllers.action_codes`.
 """
 
 from __future__ import annotations
@@ -33,31 +28,17 @@ from rsl_rl.modules.distribution import Distribution
 from tensordict import TensorDict
 from torch import Tensor, nn
 
-from marl_evo.controllers.action_codes import (
-    ACTION_KINDS,
-    GA3C_ACTIONS,
-    decode_actions,
-    decode_continuous,
-    decode_discrete,
-    num_actions,
-    v_pref_from_observation,
-)
+from marl_evo.controllers.action_codes import GA3C_ACTIONS
 from marl_evo.policies.ga3c_cadrl import GA3C_OBS_SIZE, GA3CCADRL
 from marl_evo.sensors.observation import NEIGHBOUR_FEATURES, FullLayout
 
 __all__ = [
-    "ACTION_KINDS",
     "CategoricalDistribution",
     "GA3CActor",
     "GA3CCritic",
     "GA3CNetwork",
     "LidarModel",
     "LidarNetwork",
-    "decode_actions",
-    "decode_continuous",
-    "decode_discrete",
-    "num_actions",
-    "v_pref_from_observation",
 ]
 
 NUM_GA3C_ACTIONS = len(GA3C_ACTIONS)

@@ -109,7 +109,6 @@ def draw_frame(world_map, history: list[FrameData], size: int = 480) -> np.ndarr
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle
 
-
     f = history[-1]
     fig = Figure(figsize=(size / 100, size / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)

@@ -60,7 +60,6 @@ def draw_map(
     from matplotlib.collections import LineCollection
     from matplotlib.patches import PathPatch, Rectangle
 
-
     x0, y0, x1, y1 = map.bounds
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=OCCUPIED_COLOUR, edgecolor="none", zorder=0))
     ax.add_patch(
@@ -134,7 +133,6 @@ def save_gallery(out: str | Path, ranges: VariableRanges | None = None, seed: in
     at ``ranges.moderate()``, every panel of a row built from the same ``seed`` and drawn at the same
     scale. ``out`` is a PNG path, or a folder to write ``map_gallery.png`` into. Returns the path.
     """
-
     if ranges is None:
         ranges = paper_ranges()
     out = Path(out)

@@ -199,7 +199,6 @@ def plot_curves(data: Mapping[str, Any], path: str | Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for m in data["study"]["methods"]:
         name = m["name"]

@@ -76,7 +76,6 @@ def run_dir(out: Path, method: str, seed: int) -> Path:
 def train_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """One (method, seed) training (in any process); resumes a killed run. Returns its step counts and
     wall time (summed over resumed parts)."""
-
     folder = Path(task["folder"])
     t0 = time.perf_counter()
     train(task["config"], folder.parent, name=folder.name, quiet=True, evaluate=False)
@@ -92,7 +91,6 @@ def train_task(task: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _checkpoint_iterations(folder: Path) -> list[int]:
-
     return [it for it, _ in checkpoints(folder)]
 
 
@@ -101,7 +99,6 @@ def _scoring_steps(folder: Path, step: int) -> int:
     or before it. A record's ``step`` counts training *and* the scoring before that update (the record's
     own ``scoring_steps`` include the update's), so its training step is ``step`` less the scoring steps
     of the record before it."""
-
     path = folder / LOG_NAME
     if not path.exists():
         return 0
@@ -116,7 +113,6 @@ def _scoring_steps(folder: Path, step: int) -> int:
 def checkpoint_steps(folder: Path, config: Mapping[str, Any]) -> list[tuple[int, int, Path]]:
     """(iteration, environment steps including scoring, path) of every checkpoint of a run (``model_IT.pt``
     holds IT + 1 completed iterations)."""
-
     out = []
     for it, path in checkpoints(folder):
         steps = training_steps(config, it + 1)
@@ -153,7 +149,6 @@ def evaluate(policies: Mapping[str, str], sets: Sequence[EvalSet], store_path: P
              ) -> dict[str, dict[str, dict[str, list[dict[str, Any]]]]]:
     """``{policy key: {set: {config key: [episode record dicts]}}}``: every policy on every config of
     every set (``policies``: key -> spec), one chunk per (policy, config), saved to ``store_path``."""
-
     tasks, weights = {}, {}
     for pkey, spec in policies.items():
         for s in sets:
@@ -198,7 +193,6 @@ def _check_baselines(study: StudyConfig, baselines: Mapping[str, str]) -> None:
     """Every baseline loads now, not after hours of training (a missing file is named)."""
     import warnings
 
-
     for label, spec in baselines.items():
         try:
             with warnings.catch_warnings():
@@ -212,7 +206,6 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
               address: str | None = None, quiet: bool = False, stream: Any = None) -> dict[str, Any]:
     """Run (or resume) the study into ``out``; returns the report's data (also written there)."""
     import sys
-
 
     stream = stream or sys.stdout
     baselines = {f"baseline:{b}": _resolve_spec(study, b) for b in study.baselines}
@@ -272,7 +265,6 @@ def run_study(study: StudyConfig, out: str | Path, *, executor: str = "local", w
 
 def test_ceilings(sets: Sequence[EvalSet], cache: Path, say: Any = None) -> dict[str, dict[str, list]]:
     """The ceiling of every episode of the test sets (`marl_evo.oracle`), kept in ``cache``."""
-
     if say is not None:
         say(f"ceiling: {sum(s.episodes for s in sets)} test episodes")
     return {s.name: {name: kept_ceilings(config, list(s.seeds), cache_dir=cache) for name, config in s.configs}

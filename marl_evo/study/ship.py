@@ -54,7 +54,6 @@ def _episodes(test_records: Mapping[str, Any], key: str, set_name: str) -> list[
 
 
 def _figures(records: list[Mapping[str, Any]], by_config: Mapping[str, Any]) -> dict[str, Any]:
-
     n = len(records)
     success = sum(1 for r in records if r["reached"] and r["wall_collisions"] + r["pedestrian_collisions"] == 0)
     reached = sum(1 for r in records if r["reached"])
@@ -126,7 +125,6 @@ def read_test(study_out: str | Path) -> dict[str, dict[str, dict[str, list[dict[
 def ship(study_out: str | Path, dest: str | Path) -> dict[str, Path]:
     """Export the two policies of a finished study (its ``study.json`` and ``test.jsonl``) into ``dest``
     with their model cards; returns the written files."""
-
     study_out, dest = Path(study_out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     data = json.loads((study_out / "study.json").read_text())

@@ -28,8 +28,8 @@ from typing import Any
 
 import torch
 
+from marl_evo.controllers.action_codes import num_actions
 from marl_evo.policies.registry import POLICY_FORMAT
-from marl_evo.policies.rsl_models import num_actions
 from marl_evo.training.state import StateError, Stateful, from_plain, to_plain
 
 __all__ = [

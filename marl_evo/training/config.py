@@ -112,10 +112,6 @@ def _fail(source: str, message: str) -> None:
     raise ValueError(f"{source}: {message}")
 
 
-def _check_keys(source: str, table: str, data: Mapping[str, Any], allowed: Mapping[str, Any] | set | list) -> None:
-    check_keys(source, data, allowed, table)
-
-
 def check_int(source: str, name: str, value: Any, low: int) -> int:
     """``value`` as an int, or a ValueError naming ``source`` and ``name`` unless it is an integer >= ``low``."""
     return fields.check_int(source, name, value, low, sep=": ")
@@ -171,7 +167,7 @@ def _resolve_class_table(source: str, table: str, data: Mapping[str, Any], fixed
         _fail(source, f"[{table}] class_name = {name!r} could not be resolved: {exc}")
     allowed = _signature_keys(cls, fixed)
     if allowed is not None:
-        _check_keys(source, table, {k: v for k, v in data.items() if k != "class_name"}, allowed)
+        check_keys(source, {k: v for k, v in data.items() if k != "class_name"}, allowed, table)
     for key, sub in data.items():
         if key.endswith("_cfg") and isinstance(sub, Mapping) and "class_name" in sub:
             _resolve_class_table(source, f"{table}.{key}", sub, ("self", "output_dim"))
@@ -181,7 +177,7 @@ def _resolve_class_table(source: str, table: str, data: Mapping[str, Any], fixed
 def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".", source: str = "training config") -> dict[str, Any]:
     """Validate a training config (as parsed from TOML) and fill in every default."""
     base_dir = Path(base_dir)
-    _check_keys(source, "top level", data, TOP_LEVEL)
+    check_keys(source, data, TOP_LEVEL, "top level")
     out: dict[str, Any] = {}
     out["seed"] = check_int(source, "seed", data.get("seed", 0), 0)
     out["num_envs"] = check_int(source, "num_envs", data.get("num_envs", 64), 1)
@@ -217,7 +213,7 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         check_curriculum(source, "curriculum", out)
 
     runner = dict(data.get("runner", {}))
-    _check_keys(source, "runner", runner, RUNNER_KEYS)
+    check_keys(source, runner, RUNNER_KEYS, "runner")
     runner = {**copy.deepcopy(RUNNER_KEYS), **runner}
     check_int(source, "runner.num_steps_per_env", runner["num_steps_per_env"], 1)
     if "total_steps" in out and "iterations" not in data:  # the most a budget can need: no scoring steps
@@ -258,14 +254,13 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
             _fail(source, f"init = {data['init']!r}: no file at {out['init']}")
 
     evaluation = dict(data.get("evaluation", {}))
-    _check_keys(source, "evaluation", evaluation, EVALUATION_KEYS)
+    check_keys(source, evaluation, EVALUATION_KEYS, "evaluation")
     evaluation = {**EVALUATION_KEYS, **evaluation}
     for key in ("episodes", "num_envs"):
         check_int(source, f"evaluation.{key}", evaluation[key], 1)
     check_int(source, "evaluation.seed", evaluation["seed"], 0)
     check_int(source, "evaluation.map_pool", evaluation["map_pool"], 0)
     if evaluation["pedestrian_policy"]:
-
         load_policy(str(evaluation["pedestrian_policy"]))  # fail early on a bad spec
     out["evaluation"] = evaluation
     return out
@@ -274,7 +269,6 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
 def check_curriculum(source: str, field: str, config: Mapping[str, Any]) -> None:
     """Fail (naming ``field``) unless ``config["curriculum"]`` is a readable curriculum file that fits
     the run: its ranges with the run's ``[env]`` as fixed parameters, no learning pedestrians."""
-
     path = Path(config["curriculum"])
     if not path.is_file():
         _fail(source, f"{field} = {str(path)!r}: file not found")

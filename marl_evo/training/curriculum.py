@@ -25,7 +25,6 @@ the episode seed stream).
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -52,14 +51,12 @@ def curriculum_config(config: Mapping[str, Any]) -> Any:
         stamp = path.stat().st_mtime_ns
     except OSError:
         stamp = None  # load_curriculum names the missing file
-    return _parsed_curriculum(str(path), stamp, json.dumps(config["env"], sort_keys=True, default=str))
+    return _parsed_curriculum(str(path), stamp, EnvConfig.from_dict(config["env"]))
 
 
 @lru_cache(maxsize=32)
-def _parsed_curriculum(path: str, stamp: int | None, env: str) -> Any:
-
+def _parsed_curriculum(path: str, stamp: int | None, base: EnvConfig) -> Any:
     parsed = load_curriculum(path)
-    base = EnvConfig.from_dict(json.loads(env))
     try:
         ranges = dataclasses.replace(parsed.ranges, base=base)
     except ValueError as exc:
@@ -112,7 +109,6 @@ class CurriculumTraining:
 
     def __init__(self, config: Mapping[str, Any], run_dir: Path, *, executor: str = "local", workers: int = 0,
                  address: str | None = None) -> None:
-
         self.config = config
         seed = np.random.SeedSequence(int(config["seed"])).spawn(1)[0]
         self.curriculum = make_curriculum(curriculum_config(config), seed)
@@ -160,7 +156,6 @@ class CurriculumTraining:
         with torch's RNG forked, so building it draws nothing from the run's random stream)."""
         import torch
 
-
         if self._actor is None:
             with torch.random.fork_rng(devices=[]):
                 self._actor = build_actor(runner.policy)
@@ -169,7 +164,6 @@ class CurriculumTraining:
 
     def plot(self, run_dir: Path) -> Path | None:
         """``curriculum.png`` from the run's log (None when it holds no record)."""
-
         if not self.log.path.is_file() or not self.log.path.read_text(encoding="utf-8").strip():
             return None
         return plot_curriculum(run_dir)

@@ -28,7 +28,6 @@ def training_curves(run_dir: str | Path) -> dict[str, Any]:
     episode means per iteration, steps after the imitation phase) and ``"imitation"``: its rounds."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-
     run_dir = Path(run_dir)
     config = load_toml(run_dir / "config.toml")
     offset = start_steps(config)

@@ -20,7 +20,6 @@ __all__ = ["final_evaluation"]
 def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quiet: bool) -> None:
     """Evaluate ``run_dir/policy.pt`` as ``config["evaluation"]`` says (as ``wp+`` the policy when it trained
     on waypoints); the report goes to evaluation.json."""
-
     ev = config["evaluation"]
     env_config = EnvConfig.from_dict(config["env"])
     # a policy trained on the navigator's waypoints is evaluated inside the navigator, as it trained

@@ -46,6 +46,7 @@ from tensordict import TensorDict
 from marl_evo.config import EnvConfig
 from marl_evo.curriculum.simple import NoOptions, Uniform
 from marl_evo.executors import progress_bar
+from marl_evo.fields import check_int, check_number
 from marl_evo.policies.registry import load as load_policy
 from marl_evo.policies.registry import read_policy_file
 from marl_evo.training.curriculum import curriculum_config
@@ -94,15 +95,9 @@ def resolve_teacher(source: str, data: Any) -> dict[str, Any]:
                          + "; ".join(f"{k}: {v}" for k, v in _TEACHER_HELP.items()))
     out = {**TEACHER_KEYS, **dict(data)}
     for key, low in (("bc_steps", 0), ("dagger_rounds", 0), ("dagger_steps", 1), ("epochs", 1), ("batch_size", 1)):
-        v = out[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < low:
-            raise ValueError(f"{source}: teacher.{key} = {v!r}: expected an integer >= {low}")
+        check_int(source, f"teacher.{key}", out[key], low, sep=": ")
     for key, low, high in (("beta", 0.0, 1.0), ("learning_rate", 0.0, 1.0), ("std", 0.0, 10.0)):
-        v = out[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (low <= v <= high) or (key != "beta" and v <= 0):
-            raise ValueError(f"{source}: teacher.{key} = {v!r}: expected a number in {'[' if key == 'beta' else '('}"
-                             f"{low:g}, {high:g}]")
-        out[key] = float(v)
+        out[key] = check_number(source, f"teacher.{key}", out[key], low, high, low_open=key != "beta", sep=": ")
     if out["bc_steps"] == 0 and out["dagger_rounds"] == 0:
         raise ValueError(f"{source}: [teacher] with bc_steps = 0 and dagger_rounds = 0 imitates nothing")
 
@@ -160,7 +155,6 @@ def _imitation_env(config: Mapping[str, Any], round_index: int) -> Any:
 
     curriculum = None
     if config.get("curriculum"):
-
         ranges = curriculum_config(config).ranges
         curriculum = Uniform(NoOptions(), ranges, seed.spawn(1)[0])
         curriculum.update(0, None)
@@ -189,7 +183,6 @@ def _collect(env: Any, actor: Any, teacher: Any, key: str, steps: int, beta: flo
              progress: Any) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """``steps`` environment steps with the mixture (teacher with probability ``beta`` per environment and
     step, else the student): the actor's inputs and the teacher's normalised actions on every state."""
-
     sim = env.sim
     e = sim.num_envs
     seen: list[Any] = [None] * e
@@ -276,7 +269,6 @@ def run_imitation(config: Mapping[str, Any], run_dir: Path, actor: Any, meta: Ma
                   quiet: bool = False) -> int:
     """Run (or resume) the config's imitation on ``actor`` in place; returns its environment steps.
     ``meta`` is the run's policy description (for ``student.pt``)."""
-
     teacher_cfg = config["teacher"]
     folder = Path(run_dir) / DIR_NAME
     folder.mkdir(parents=True, exist_ok=True)
@@ -291,7 +283,6 @@ def run_imitation(config: Mapping[str, Any], run_dir: Path, actor: Any, meta: Ma
     lines = log_path.read_text(encoding="utf-8").splitlines()[:done] if log_path.is_file() else []
     log_path.write_text("".join(line + "\n" for line in lines), encoding="utf-8")
     if done < len(steps):
-
         teacher = load_policy(str(teacher_cfg["policy"]), None).as_controller()
         data = [np.load(folder / f"round_{k}.npz") for k in range(done)]
         inputs = [d["inputs"] for d in data]
@@ -332,7 +323,6 @@ def start_steps(config: Mapping[str, Any]) -> int:
     """Environment steps that made the run's starting weights: its own imitation's, or those that the
     policy file named by ``init`` records (``environment_steps``; 0 where it records none)."""
     if config.get("init"):
-
         meta, _ = read_policy_file(Path(config["init"]), str(config["init"]))
         return int(meta.get("environment_steps", 0))
     return imitation_steps(config)
@@ -341,7 +331,6 @@ def start_steps(config: Mapping[str, Any]) -> int:
 def load_start(config: Mapping[str, Any], actor: Any) -> None:
     """Load the actor weights of the policy file named by ``init`` into ``actor`` (a one-line error when
     the file's model is not the config's)."""
-
     meta, state = read_policy_file(Path(config["init"]), str(config["init"]))
     try:
         actor.load_state_dict(state)

@@ -50,7 +50,6 @@ class _BudgetReached(Exception):
 
 def build_env(config: Mapping[str, Any], curriculum: Any = None):
     """The training environment of a resolved config (its slots' episodes from ``curriculum``, if any)."""
-
     return CrowdVecEnv(
         EnvConfig.from_dict(config["env"]),
         config["num_envs"],
@@ -68,7 +67,6 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
 def _check_start_checkpoints(resolved: Mapping[str, Any]) -> None:
     """A model's start checkpoint (a TensorFlow prefix: PATH.index beside it) must exist before the run
     folder is written, so a missing one leaves nothing behind."""
-
     for name in ("actor", "critic"):
         prefix = resolved.get(name, {}).get("checkpoint")
         if prefix and not index_path(prefix).is_file():

@@ -7,6 +7,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from marl_evo.controllers.action_codes import decode_actions, decode_continuous, decode_discrete
 from marl_evo.policies.ga3c_cadrl import GA3C_ACTIONS, GA3CCADRL
 from marl_evo.policies.rsl_models import (
     CategoricalDistribution,
@@ -14,9 +15,6 @@ from marl_evo.policies.rsl_models import (
     GA3CCritic,
     LidarModel,
     LidarNetwork,
-    decode_actions,
-    decode_continuous,
-    decode_discrete,
 )
 
 

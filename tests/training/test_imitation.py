@@ -10,9 +10,9 @@ import pytest
 import torch
 from training_helpers import actor_weights, same, tiny, write
 
+from marl_evo.controllers.action_codes import decode_continuous
 from marl_evo.policies import load
 from marl_evo.policies.registry import TorchPolicy
-from marl_evo.policies.rsl_models import decode_continuous
 from marl_evo.training import resolve_training_config, train
 from marl_evo.training.imitation import imitation_steps, normalised_actions, start_steps
 
