@@ -13,7 +13,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from marl_evo.config import EnvConfig
 from marl_evo.controllers.base import Controller
 from marl_evo.render.episode import EpisodeRecorder
-from marl_evo.sensors.observation import FullLayout
+from marl_evo.sensors.observation import OBSERVATION_KINDS, FullLayout, reads_memory
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 
 ROBOT_NAME = "robot_0"
@@ -70,7 +70,9 @@ class CrowdNavParallelEnv(ParallelEnv):
     **Observation space** (per agent): ``observation="full"`` (default) is a float32 Box laid out as
     `marl_evo.sensors.observation` documents: 360 lidar ranges [m], the goal in the agent's frame,
     own speed / preferred speed / radius, and ``max_neighbours`` x 7 neighbour features (nearest
-    first, masked). ``observation="ga3c"`` is the published GA3C-CADRL 138-vector.
+    first, masked). ``observation="full+memory"`` adds ``max_neighbours`` x 8 features of what the
+    robot's tracks remember of the same neighbours (turn rate, turning points;
+    `marl_evo.sensors.tracking`). ``observation="ga3c"`` is the published GA3C-CADRL 138-vector.
 
     **Rewards.** The per-step PerfScore (`marl_evo.reward`): +1 at the goal, -0.25 on touching a wall,
     -(1 - exp(c_d - 0.3)) when closer than 0.3 m to another agent, plus the configured progress shaping
@@ -96,7 +98,7 @@ class CrowdNavParallelEnv(ParallelEnv):
 
     **Arguments.** ``config`` (EnvConfig, a TOML path, or None for the defaults), ``expose``,
     ``render_mode`` (None, "rgb_array", "human"), ``max_cycles`` (None: the config's time limit),
-    ``observation`` ("full" or "ga3c"), ``controllers`` (controller instances by name, for pedestrian
+    ``observation`` ("full", "full+memory" or "ga3c"), ``controllers`` (controller instances by name, for pedestrian
     controllers that need arguments).
 
     **Version history.** v0: first release; infos flat with fixed keys (they had a nested ``terms`` dict
@@ -116,7 +118,7 @@ class CrowdNavParallelEnv(ParallelEnv):
         expose: Literal["robot", "all"] = "robot",
         render_mode: str | None = None,
         max_cycles: int | None = None,
-        observation: Literal["full", "ga3c"] = "full",
+        observation: Literal["full", "full+memory", "ga3c"] = "full",
         controllers: dict[str, Controller] | None = None,
     ) -> None:
         self.config = _resolve_config(config)
@@ -124,8 +126,8 @@ class CrowdNavParallelEnv(ParallelEnv):
             raise ValueError(f"expose = {expose!r}: expected 'robot' or 'all'")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode = {render_mode!r}: expected None, 'rgb_array' or 'human'")
-        if observation not in ("full", "ga3c"):
-            raise ValueError(f"observation = {observation!r}: expected 'full' or 'ga3c'")
+        if observation not in OBSERVATION_KINDS:
+            raise ValueError(f"observation = {observation!r}: expected one of {list(OBSERVATION_KINDS)}")
         if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 1):
             raise ValueError(f"max_cycles = {max_cycles!r}: expected a positive integer or None")
         self.expose = expose
@@ -137,6 +139,7 @@ class CrowdNavParallelEnv(ParallelEnv):
             controllers=controllers,
             robot_controller=EXTERNAL,
             pedestrian_controller=EXTERNAL if expose == "all" else None,
+            track_neighbours=reads_memory(observation),
         )
         n_peds = self.config.pedestrian_number
         self._all_names = agent_names(n_peds)
@@ -159,8 +162,8 @@ class CrowdNavParallelEnv(ParallelEnv):
     def _observation_bounds(self, size: int) -> tuple[np.ndarray, np.ndarray]:
         low = np.full(size, -OBSERVATION_BOUND, np.float32)
         high = np.full(size, OBSERVATION_BOUND, np.float32)
-        if self.observation_kind == "full":
-            layout = FullLayout(self.config.lidar_beams, self.config.max_neighbours)
+        if self.observation_kind != "ga3c":
+            layout = FullLayout(self.config.lidar_beams, self.config.max_neighbours, reads_memory(self.observation_kind))
             low[layout.lidar], high[layout.lidar] = 0.0, self.config.lidar_range
             low[layout.self_state] = 0.0
         return low, high
@@ -309,7 +312,7 @@ def parallel_env(
     expose: Literal["robot", "all"] = "robot",
     render_mode: str | None = None,
     max_cycles: int | None = None,
-    observation: Literal["full", "ga3c"] = "full",
+    observation: Literal["full", "full+memory", "ga3c"] = "full",
     controllers: dict[str, Controller] | None = None,
 ) -> CrowdNavParallelEnv:
     """The crowd-navigation environment with the PettingZoo parallel API (see `CrowdNavParallelEnv`)."""

@@ -20,6 +20,7 @@ from marl_evo.config import EnvConfig
 from marl_evo.controllers import Controller, make_controller
 from marl_evo.reward import StepScore, perfscore_step
 from marl_evo.sensors.observation import observation_size, observe
+from marl_evo.sensors.tracking import update_tracks
 from marl_evo.world.core import check_actions, load_scenario, step_world
 from marl_evo.world.scenario import SCRIPTED_WALKERS, Scenario, build_scenario
 from marl_evo.world.state import ROBOT, WorldState
@@ -56,6 +57,9 @@ class CrowdSimulation:
         pedestrian_controller: drive every pedestrian with this controller instead of the config's
             scripted mix ("external": the caller acts for them); such pedestrians get goals of their own.
         map_pool: draw each episode's map from this many cached maps per config (None: a new map each).
+        track_neighbours: keep the robot's tracks of the other agents (`marl_evo.sensors.tracking`) for
+            a caller that reads "full+memory" observations; they are kept anyway as soon as a controller
+            of the simulation reads them (`Controller.reads_tracks`), and cost nothing otherwise.
     """
 
     def __init__(
@@ -67,6 +71,7 @@ class CrowdSimulation:
         robot_controller: str = EXTERNAL,
         pedestrian_controller: str | None = None,
         map_pool: int | None = None,
+        track_neighbours: bool = False,
     ) -> None:
         if isinstance(configs, EnvConfig):
             configs = [configs] * (1 if num_envs is None else num_envs)
@@ -84,6 +89,7 @@ class CrowdSimulation:
         self.robot_controller = robot_controller
         self.pedestrian_controller = pedestrian_controller
         self.map_pool = map_pool
+        self.tracking = bool(track_neighbours)
         self._controllers: dict[str, Controller] = dict(controllers or {})
         for name in {robot_controller, pedestrian_controller} - {None, EXTERNAL}:
             self._controller(name)  # fail early on an unknown name
@@ -143,7 +149,9 @@ class CrowdSimulation:
                 raise ValueError(
                     f"controller {name!r} needs arguments: pass an instance in controllers={{{name!r}: ...}}"
                 ) from None
-        return self._controllers[name]
+        ctrl = self._controllers[name]
+        self.tracking |= ctrl.reads_tracks
+        return ctrl
 
     def _grow_bookkeeping(self) -> None:
         n = self.state.num_agents
@@ -254,6 +262,8 @@ class CrowdSimulation:
             obs = self.observe(mask, ctrl.observation) if ctrl.observation else None
             full[mask] = ctrl.act(s, mask, obs)[mask]
         step_world(s, full)
+        if self.tracking:
+            update_tracks(s, self.lidar_range)
 
         goal_distance = np.hypot(s.goal[..., 0] - s.pos[..., 0], s.goal[..., 1] - s.pos[..., 1])
         goal_agent = self.has_goal & active

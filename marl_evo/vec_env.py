@@ -14,7 +14,7 @@ of their own). Row k of every tensor is agent ``k % (1 + P)`` of environment ``k
   done (terminated) and gets a new goal at once, drawn 8-10 m away like its first; it keeps walking.
 
 Observations come back as a `TensorDict` with two groups, ``"policy"`` and ``"critic"`` (the same
-observation of kind "full" or "ga3c", float32). Rewards are the per-step PerfScore plus the configured
+observation of kind "full", "full+memory" or "ga3c", float32). Rewards are the per-step PerfScore plus the configured
 progress shaping (`marl_evo.reward`), float32 of shape (num_envs,). Actions are "continuous" (two
 floats in [-1, 1]: speed = v_pref (a0 + 1) / 2, heading change = max_turn a1) or "discrete" (one
 float, an index into `GA3C_ACTIONS`, speed scaled by the agent's preferred speed); see
@@ -64,7 +64,7 @@ from marl_evo.config import EnvConfig
 from marl_evo.controllers.action_codes import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.controllers.policy import PolicyController
 from marl_evo.planning.navigator import WaypointNavigator
-from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.sensors.observation import OBSERVATION_KINDS, reads_memory
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 from marl_evo.world.placement import new_goal
 from marl_evo.world.prefetch import ScenarioPrefetcher
@@ -130,7 +130,7 @@ class CrowdVecEnv(VecEnv):
             with ``learn_pedestrians`` all must have the same ``pedestrian_number``).
         num_envs: number of simulated environments E (with a single config).
         seed: root of the episode seed stream.
-        observation: "full" or "ga3c".
+        observation: "full", "full+memory" or "ga3c".
         actions: "continuous" or "discrete".
         learn_pedestrians: the pedestrians are learning agents too (sharing the policy).
         map_pool: draw maps from this many cached maps per config (None: a new map every episode).
@@ -192,6 +192,7 @@ class CrowdVecEnv(VecEnv):
             robot_controller=EXTERNAL,
             pedestrian_controller=EXTERNAL if learn_pedestrians else None,
             map_pool=map_pool,
+            track_neighbours=reads_memory(observation),
         )
         e = self.sim.num_envs
         self.agents_per_env = 1 + (configs[0].pedestrian_number if learn_pedestrians else 0)

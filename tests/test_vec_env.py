@@ -28,6 +28,7 @@ def _random_actions(env: CrowdVecEnv, gen: torch.Generator) -> torch.Tensor:
     "kwargs, per_env, dim, n_act",
     [
         ({}, 1, FULL, 2),
+        ({"observation": "full+memory"}, 1, FULL + 8 * 3, 2),
         ({"observation": "ga3c", "actions": "discrete"}, 1, 138, 1),
         ({"learn_pedestrians": True, "actions": "discrete"}, 3, FULL, 1),
     ],
@@ -118,15 +119,16 @@ def test_seeded_streams_are_reproducible():
     assert torch.equal(a, b) and not torch.equal(a, c)
 
 
-def test_get_state_set_state_continues_exactly():
-    env = CrowdVecEnv(TINY, 2, seed=7, map_pool=1)
+@pytest.mark.parametrize("observation", ["full", "full+memory"])
+def test_get_state_set_state_continues_exactly(observation):
+    env = CrowdVecEnv(TINY, 2, seed=7, map_pool=1, observation=observation)
     gen = torch.Generator().manual_seed(1)
     for _ in range(7):
         env.step(_random_actions(env, gen))
     state = env.get_state()
     rng_state = gen.get_state()
     expected = [env.step(_random_actions(env, gen)) for _ in range(15)]
-    other = CrowdVecEnv(TINY, 2, seed=7, map_pool=1)
+    other = CrowdVecEnv(TINY, 2, seed=7, map_pool=1, observation=observation)
     other.set_state(state)
     gen.set_state(rng_state)
     for obs, r, d, _ in expected:

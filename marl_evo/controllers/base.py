@@ -3,8 +3,10 @@
 A controller drives the agents of a mask [E, N]; it can drive any agent, the robot included. It
 returns actions in the common action space (speed [m/s], heading change [rad]); the dynamics clip
 them to each agent's limits. A controller that reads an observation names its kind in
-``observation`` ("full" or "ga3c") and the simulation builds it for the masked agents; scripted
-controllers read their plan and the world state directly (``observation = None``).
+``observation`` ("full", "full+memory" or "ga3c") and the simulation builds it for the masked agents;
+scripted controllers read their plan and the world state directly (``observation = None``). A controller
+that builds observations itself for one it wraps (the navigator, estimated sensing) says through
+``reads_tracks`` whether they need the robot's tracks (`marl_evo.sensors.tracking`).
 
 Implementations register themselves with `register_controller`, and importing the package
 `marl_evo.controllers` imports the built-in ones: look controllers up through it (`make_controller`,
@@ -32,6 +34,12 @@ class Controller:
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         raise NotImplementedError
 
+    @property
+    def reads_tracks(self) -> bool:
+        """Whether the observations this controller reads (or builds for one it wraps) need the robot's
+        tracks kept by the simulation: an observation kind of `TRACKED_KINDS`. Wrappers override it."""
+        return self.observation in TRACKED_KINDS
+
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         """Called after environments ``envs`` were loaded with new episodes (e.g. to clear memory)."""
 
@@ -40,6 +48,9 @@ class Controller:
         only a privileged controller that plans on the whole episode (the oracle) needs them."""
         self.reset(state, envs)
 
+
+TRACKED_KINDS = frozenset({"full+memory"})
+"""Observation kinds that read the robot's tracks (`marl_evo.sensors.observation` says the same)."""
 
 _CONTROLLERS: Registry[type[Controller]] = Registry("controller", set_name=True)
 

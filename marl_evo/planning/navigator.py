@@ -126,6 +126,10 @@ class WaypointNavigator(Controller):
         self.plan_goals: np.ndarray | None = None
         """[E, N, 2] the last global plan goals, likewise."""
 
+    @property
+    def reads_tracks(self) -> bool:
+        return self.inner.reads_tracks
+
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         self._clear(state, envs)
         self.inner.reset(state, envs)

@@ -462,7 +462,7 @@ def _check_fits(policy: RobotPolicy, config: EnvConfig) -> None:
     need = observation_size(policy.observation, config.lidar_beams, config.max_neighbours)
     if need != int(policy.meta["obs_dim"]):
         detail = ""
-        if policy.observation == "full":
+        if policy.observation in ("full", "full+memory"):
             detail = (
                 f" (trained with lidar_beams = {policy.meta.get('lidar_beams')}, max_neighbours = "
                 f"{policy.meta.get('max_neighbours')}; the config has {config.lidar_beams} and {config.max_neighbours})"

@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from marl_evo.controllers.action_codes import GA3C_ACTIONS
 from marl_evo.policies.ga3c_cadrl import GA3C_OBS_SIZE, GA3CCADRL
 from marl_evo.sensors.observation import NEIGHBOUR_FEATURES, FullLayout
+from marl_evo.sensors.tracking import MEMORY_FEATURES
 
 __all__ = [
     "CategoricalDistribution",
@@ -219,7 +220,10 @@ class LidarNetwork(nn.Module):
     a fixed set of candidate velocities (`VO_HEADINGS` headings in the agent's frame x `VO_SPEEDS`
     fractions of the preferred speed, and standing still) the smallest clearance to any neighbour over
     the next `VO_HORIZON` seconds if the agent moved at that velocity and the neighbours kept theirs
-    (a velocity-obstacle map; clearance / 2, clipped to [-1, 1]). An MLP maps them to the output.
+    (a velocity-obstacle map; clearance / 2, clipped to [-1, 1]). With ``neighbour_memory`` the input is
+    a "full+memory" observation and each slot also gets its memory features (turn rate [rad/s], the
+    turning points' flags, positions / 5 and distance / 5; `marl_evo.sensors.tracking.memory_features`).
+    An MLP maps them to the output.
     """
 
     APPROACH_HORIZON = 5.0
@@ -238,23 +242,31 @@ class LidarNetwork(nn.Module):
         activation: str = "elu",
         approach_features: bool = False,
         velocity_obstacle_features: bool = False,
+        neighbour_memory: bool = False,
     ) -> None:
         super().__init__()
+        self.neighbour_memory = bool(neighbour_memory)
         rest = input_dim - lidar_beams - 5
-        if rest < 0 or rest % NEIGHBOUR_FEATURES:
+        slot = NEIGHBOUR_FEATURES + (MEMORY_FEATURES if self.neighbour_memory else 0)
+        if rest < 0 or rest % slot:
+            kind = "full+memory" if self.neighbour_memory else "full"
             raise ValueError(
-                f"observation size {input_dim} does not fit a 'full' observation with {lidar_beams} lidar beams "
-                f"(expected {lidar_beams} + 5 + {NEIGHBOUR_FEATURES} x neighbours)"
+                f"observation size {input_dim} does not fit a '{kind}' observation with {lidar_beams} lidar beams "
+                f"(expected {lidar_beams} + 5 + {slot} x neighbours)"
             )
         if lidar_bins < 1 or lidar_beams % lidar_bins:
             raise ValueError(f"lidar_bins = {lidar_bins} must divide lidar_beams = {lidar_beams}")
-        self.layout = FullLayout(lidar_beams, rest // NEIGHBOUR_FEATURES)
+        self.layout = FullLayout(lidar_beams, rest // slot, self.neighbour_memory)
         self.lidar_bins = int(lidar_bins)
         self.lidar_range = float(lidar_range)
         scale = torch.tensor([1 / 5, 1 / 5, 1 / 2, 1 / 2, 1.0, 1 / 5, 1.0])
         self.register_buffer("neighbour_scale", scale)
         self.approach_features = bool(approach_features)
         per_slot = NEIGHBOUR_FEATURES + (4 if self.approach_features else 0)
+        if self.neighbour_memory:
+            per_slot += MEMORY_FEATURES
+            memory_scale = torch.tensor([1.0, 1.0, 1 / 5, 1 / 5, 1 / 5, 1.0, 1 / 5, 1 / 5])
+            self.register_buffer("memory_scale", memory_scale, persistent=False)
         features = self.lidar_bins + 3 + 3 + per_slot * self.layout.max_neighbours
         self.velocity_obstacle_features = bool(velocity_obstacle_features)
         if self.velocity_obstacle_features:
@@ -275,7 +287,7 @@ class LidarNetwork(nn.Module):
         """What the features depend on besides the observation (equal signatures: equal features)."""
         return (f"beams{self.layout.lidar_beams}_bins{self.lidar_bins}_range{self.lidar_range:g}_"
                 f"n{self.layout.max_neighbours}_approach{int(self.approach_features)}_"
-                f"vo{int(self.velocity_obstacle_features)}")
+                f"vo{int(self.velocity_obstacle_features)}" + ("_memory" if self.neighbour_memory else ""))
 
     def features(self, x: Tensor) -> Tensor:
         """The fixed (parameter-free) features of observations [B, D]; a pure function of each row."""
@@ -292,6 +304,9 @@ class LidarNetwork(nn.Module):
         neigh = raw * self.neighbour_scale
         if self.approach_features:
             neigh = torch.cat([neigh, self._approach(raw, x[:, lay.self_state])], dim=-1)
+        if self.neighbour_memory:
+            memory = x[:, lay.memory_block].reshape(b, -1, MEMORY_FEATURES) * self.memory_scale
+            neigh = torch.cat([neigh, memory], dim=-1)
         parts = [lidar, (dist / 10.0).clamp(max=3.0), unit, own, neigh.reshape(b, -1)]
         if self.velocity_obstacle_features:
             parts.append(self._velocity_obstacles(raw, x[:, lay.self_state]))
@@ -349,6 +364,7 @@ class LidarModel(MLPModel):
         activation: str = "elu",
         approach_features: bool = False,
         velocity_obstacle_features: bool = False,
+        neighbour_memory: bool = False,
         distribution_cfg: dict | None = None,
     ) -> None:
         super().__init__(
@@ -366,6 +382,7 @@ class LidarModel(MLPModel):
                 "activation": activation,
                 "approach_features": approach_features,
                 "velocity_obstacle_features": velocity_obstacle_features,
+                "neighbour_memory": neighbour_memory,
             },
             distribution_cfg=distribution_cfg,
         )

@@ -124,6 +124,10 @@ class EstimatedSensing(Controller):
             raise ValueError(f"velocity_estimate = {velocity!r}: expected one of {list(VELOCITY_ESTIMATES)}")
         if not (sigma >= 0.0 and np.isfinite(sigma)):
             raise ValueError(f"sensing_noise = {sigma!r}: expected a number >= 0")
+        if inner.reads_tracks:
+            raise ValueError("a policy reading 'full+memory' observations (the robot's exact tracks) cannot be "
+                             "combined with sensing_noise or velocity_estimate: expected sensing_noise = 0 and "
+                             "velocity_estimate = 'exact'")
         self.inner = inner
         self.observation = None
         self.sigma = float(sigma)

@@ -9,6 +9,11 @@ The "full" observation of one agent is a float32 vector laid out as `FullLayout`
 | ``self`` (3) | the agent's speed over the last step [m/s], its preferred speed [m/s], its radius [m] |
 | ``neighbours`` (M x 7) | the M nearest other agents within lidar range, nearest (by clearance) first: relative position (2) and relative velocity (2) in the agent's frame, radius, clearance (surface distance), and 1 (0 in an empty slot, which is all zeros) |
 
+The "full+memory" observation is the "full" one followed by ``memory`` (M x 8): for the same M slots,
+in the same order, what the robot's tracks remember of each (its turn rate and the points where it was
+seen to turn back; `marl_evo.sensors.tracking.memory_features`; zeros in an empty slot). The tracks are
+kept by the simulation only where some observation of this kind is read.
+
 The "ga3c" observation is the 138-vector of the published GA3C-CADRL network
 (`marl_evo.sensors.ga3c`).
 """
@@ -19,12 +24,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from marl_evo.controllers.base import TRACKED_KINDS
 from marl_evo.sensors.ga3c import GA3C_OBS_SIZE, ga3c_observation
+from marl_evo.sensors.tracking import MEMORY_FEATURES, memory_features
 from marl_evo.world.geometry import lidar_scan
 from marl_evo.world.state import WorldState
 
-OBSERVATION_KINDS = ("full", "ga3c")
+OBSERVATION_KINDS = ("full", "full+memory", "ga3c")
 NEIGHBOUR_FEATURES = 7
+
+
+def reads_memory(kind: str | None) -> bool:
+    """Whether observations of ``kind`` need the simulation to keep the robot's tracks."""
+    return kind in TRACKED_KINDS
 
 
 @dataclass(frozen=True)
@@ -33,6 +45,8 @@ class FullLayout:
 
     lidar_beams: int
     max_neighbours: int
+    memory: bool = False
+    """The "full+memory" layout: the memory block after the neighbours."""
 
     @property
     def lidar(self) -> slice:
@@ -48,16 +62,23 @@ class FullLayout:
 
     @property
     def neighbours(self) -> slice:
-        return slice(self.lidar_beams + 5, self.size)
+        start = self.lidar_beams + 5
+        return slice(start, start + NEIGHBOUR_FEATURES * self.max_neighbours)
+
+    @property
+    def memory_block(self) -> slice:
+        """The memory features (M x `MEMORY_FEATURES`); empty without ``memory``."""
+        return slice(self.neighbours.stop, self.size)
 
     @property
     def size(self) -> int:
-        return self.lidar_beams + 5 + NEIGHBOUR_FEATURES * self.max_neighbours
+        per_slot = NEIGHBOUR_FEATURES + (MEMORY_FEATURES if self.memory else 0)
+        return self.lidar_beams + 5 + per_slot * self.max_neighbours
 
 
 def observation_size(kind: str, lidar_beams: int, max_neighbours: int) -> int:
-    if kind == "full":
-        return FullLayout(lidar_beams, max_neighbours).size
+    if kind in ("full", "full+memory"):
+        return FullLayout(lidar_beams, max_neighbours, reads_memory(kind)).size
     if kind == "ga3c":
         return GA3C_OBS_SIZE
     raise ValueError(f"unknown observation kind {kind!r}; expected one of {OBSERVATION_KINDS}")
@@ -84,10 +105,10 @@ def observe(
             state.pos, state.vel, state.heading, state.radius, state.v_max, state.goal, state.present, observers
         )
         return full[observers]
-    if kind != "full":
+    if kind not in ("full", "full+memory"):
         raise ValueError(f"unknown observation kind {kind!r}; expected one of {OBSERVATION_KINDS}")
     e_idx, i_idx = np.nonzero(observers)
-    layout = FullLayout(lidar_beams, max_neighbours)
+    layout = FullLayout(lidar_beams, max_neighbours, reads_memory(kind))
     out = np.zeros((len(e_idx), layout.size), np.float32)
     if len(e_idx) == 0:
         return out
@@ -104,16 +125,22 @@ def observe(
         [np.hypot(vel[:, 0], vel[:, 1]), state.v_max[e_idx, i_idx], state.radius[e_idx, i_idx]], axis=1
     )
     if max_neighbours:
-        out[:, layout.neighbours] = neighbour_features(state, e_idx, i_idx, lidar_range, max_neighbours).reshape(
-            len(e_idx), -1
-        )
+        feats, order = neighbour_features(state, e_idx, i_idx, lidar_range, max_neighbours)
+        out[:, layout.neighbours] = feats.reshape(len(e_idx), -1)
+        if layout.memory:
+            k = order.shape[1]
+            memory = np.zeros((len(e_idx), max_neighbours, MEMORY_FEATURES))
+            memory[:, :k] = memory_features(state, e_idx, order, heading, pos)
+            memory[feats[..., 6] == 0] = 0.0
+            out[:, layout.memory_block] = memory.reshape(len(e_idx), -1)
     return out
 
 
 def neighbour_features(
     state: WorldState, e_idx: np.ndarray, i_idx: np.ndarray, horizon: float, slots: int
-) -> np.ndarray:
-    """[M, slots, 7] features of each observer's nearest others within ``horizon`` (centre distance)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """[M, slots, 7] features of each observer's nearest others within ``horizon`` (centre distance),
+    and the agent index in each of the first min(slots, N) slots [M, k]."""
     clearance = state.pair_clearance[e_idx, i_idx]  # [M, N]; inf for itself and absent agents
     rel = state.pos[e_idx] - state.pos[e_idx, i_idx][:, None, :]
     dist = np.hypot(rel[..., 0], rel[..., 1])
@@ -132,4 +159,4 @@ def neighbour_features(
     feats[:, :k, 5] = np.where(valid, key[rows, order], 0.0)
     feats[:, :k, 6] = 1.0
     feats[:, :k][~valid] = 0.0
-    return feats
+    return feats, order

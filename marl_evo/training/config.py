@@ -91,10 +91,11 @@ def default_models(observation: str, actions: str) -> tuple[dict[str, Any], dict
         if actions == "discrete"
         else {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "log"}
     )
-    if observation == "full":
+    if observation in ("full", "full+memory"):
+        memory = {"neighbour_memory": True} if observation == "full+memory" else {}
         return (
-            {"class_name": f"{_MODELS}:LidarModel", "hidden_dims": [256, 256], "distribution_cfg": dist},
-            {"class_name": f"{_MODELS}:LidarModel", "hidden_dims": [256, 256]},
+            {"class_name": f"{_MODELS}:LidarModel", "hidden_dims": [256, 256], **memory, "distribution_cfg": dist},
+            {"class_name": f"{_MODELS}:LidarModel", "hidden_dims": [256, 256], **memory},
         )
     return (
         {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": [256, 256], "obs_normalization": True, "distribution_cfg": dist},

@@ -60,6 +60,10 @@ def load_scenario(state: WorldState, env: int, scenario: Scenario) -> WorldState
     state.dt[env] = scenario.config.dt
     state.step_count[env] = 0
     state.wall_contact[env] = False
+    state.track_vel[env] = state.track_prev_vel[env] = 0.0
+    state.track_turns[env] = 0.0
+    state.track_n_turns[env] = 0
+    state.track_seen[env] = False
     refresh_clearances(state, np.array([env]))
     return state
 

@@ -61,6 +61,12 @@ class WorldState:
     wall_contact: np.ndarray  # [E, N] bool: last step's motion was stopped by a wall
     static_clearance: np.ndarray  # [E, N] distance from the disc to the nearest wall
     pair_clearance: np.ndarray  # [E, N, N] surface distance between discs (+inf on the diagonal)
+    # the robot's tracks of the others (`marl_evo.sensors.tracking`; kept only for "full+memory" observations)
+    track_vel: np.ndarray  # [E, N, 2] last observed velocity
+    track_prev_vel: np.ndarray  # [E, N, 2] the one before
+    track_turns: np.ndarray  # [E, N, 2, 2] the last two points where it turned back, newest first
+    track_n_turns: np.ndarray  # [E, N] int64, how many of them (0..2)
+    track_seen: np.ndarray  # [E, N] bool: seen at least once this episode
 
     @property
     def num_envs(self) -> int:
@@ -105,6 +111,11 @@ class WorldState:
             wall_contact=f((e, n), bool),
             static_clearance=np.full((e, n), np.inf),
             pair_clearance=np.full((e, n, n), np.inf),
+            track_vel=f((e, n, 2)),
+            track_prev_vel=f((e, n, 2)),
+            track_turns=f((e, n, 2, 2)),
+            track_n_turns=f((e, n), np.int64),
+            track_seen=f((e, n), bool),
         )
 
     def copy(self) -> WorldState:

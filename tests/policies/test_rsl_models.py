@@ -128,3 +128,23 @@ def test_action_codes():
     np.testing.assert_allclose(decode_actions(np.array([[2.0]]), "discrete", np.ones(1), 0.5), GA3C_ACTIONS[[2]])
     with pytest.raises(ValueError, match="unknown action kind"):
         decode_actions(np.zeros((1, 2)), "joystick", np.ones(1), 0.5)
+
+
+def test_lidar_model_reads_the_memory_block_of_full_memory_observations():
+    dim = 36 + 5 + (7 + 8) * 3
+    obs = _obs(dim)
+    groups = {"actor": ["policy"], "critic": ["policy"]}
+    critic = LidarModel(obs, groups, "critic", 1, lidar_beams=36, lidar_bins=12, hidden_dims=[16],
+                        neighbour_memory=True, approach_features=True)
+    assert critic(obs).shape == (5, 1)
+    plain = LidarNetwork(36 + 5 + 7 * 3, 1, lidar_beams=36, lidar_bins=12, approach_features=True)
+    net = critic.mlp
+    # the memory block adds 8 scaled features per slot; the rest are the "full" observation's
+    full = net.features(obs["policy"])
+    assert full.shape[1] == plain.features(obs["policy"][:, : 36 + 5 + 21]).shape[1] + 8 * 3
+    changed = obs["policy"].clone()
+    changed[:, 36 + 5 + 21 :] += 1.0
+    assert not torch.equal(net.features(changed), full)
+    assert net.feature_signature.endswith("_memory") and not plain.feature_signature.endswith("_memory")
+    with pytest.raises(ValueError, match="does not fit a 'full\\+memory' observation"):
+        LidarModel(_obs(36 + 5 + 7 * 3), groups, "critic", 1, lidar_beams=36, neighbour_memory=True)

@@ -126,3 +126,18 @@ def test_init_starts_ppo_from_a_student_and_counts_its_steps(tmp_path):
     wider = tiny(iterations=1, init=str(student), actor={"hidden_dims": [32], "lidar_bins": 12})
     with pytest.raises(ValueError, match=r"its actor does not fit this config's \[actor\]"):
         train(write(tmp_path / "wider.toml", wider), tmp_path / "d", quiet=True, evaluate=False)
+
+
+def test_a_student_of_full_memory_observations_trains_and_is_evaluated_by_path(tmp_path):
+    """The observation kind flows from the training TOML to the models, the policy file and evaluation."""
+    from marl_evo.config import EnvConfig
+    from marl_evo.evaluation.rollout import evaluate
+
+    cfg = tiny(iterations=1, observation="full+memory", teacher=dict(TEACHER, dagger_rounds=0))
+    run = train(write(tmp_path / "tiny.toml", cfg), tmp_path / "runs", quiet=True, evaluate=False)
+    policy = load(str(run / "policy.pt"))
+    assert policy.observation == "full+memory" and policy.meta["obs_dim"] == 36 + 5 + 15 * 3
+    config = EnvConfig(**{k: v for k, v in cfg["env"].items() if k != "reward"})
+    for spec in (str(run / "policy.pt"), "wp+" + str(run / "policy.pt")):
+        report = evaluate(config, spec, episodes=2, seed=0, num_envs=2)
+        assert len(report["episodes"]) == 2

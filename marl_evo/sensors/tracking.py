@@ -1,0 +1,123 @@
+"""The robot's tracks of the other agents: what it remembers of their motion, for the "full+memory" observation.
+
+The scripted walkers are predictable from their history, not from one snapshot: a circle walker keeps
+its turn rate, a linear walker paces one segment between two turning points. The `predictive` planner
+(`marl_evo.planning.predictive`) keeps such a memory of its own; this module keeps the same memory in
+the world state (the ``track_*`` arrays of `marl_evo.world.state.WorldState`), so that it is saved,
+restored and copied with the episode, and a learned policy can read it in its observation.
+
+Each step, for every agent within ``sensing_range`` of the robot (the robot's sensor keeps the
+identities of what it sees), `update_tracks` records
+
+* its last two observed velocities (``track_vel``, ``track_prev_vel``): a turn rate;
+* the last two points where it was seen to turn back (``track_turns``, newest first, and how many:
+  ``track_n_turns``): an agent that reverses (its velocity turns by more than 120 degrees in one step)
+  reached the extreme point of its old line mid-step and walked back the rest of the step.
+
+An agent out of range keeps what was last seen of it. The robot itself and absent agents are never
+tracked. Tracks start empty with every episode (`marl_evo.world.core.load_scenario`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_evo.world.kinematics import wrap_angle
+from marl_evo.world.state import ROBOT, WorldState
+
+__all__ = ["MEMORY_FEATURES", "MIN_SPEED", "ON_LINE", "memory_features", "update_tracks"]
+
+MIN_SPEED = 0.05
+"""Speed [m/s] below which an observed velocity has no direction."""
+TURN_BACK_COS = -0.5
+"""A velocity that turns so that cos(angle) < this in one step is a turn back (more than 120 degrees)."""
+ON_LINE = 0.3
+"""Distance [m] from an agent's line of motion within which a remembered turning point lies on it."""
+MAX_TURN_RATE = 0.6
+"""Heading change [rad per step] above which a change of direction is a turn back, not a curve."""
+
+MEMORY_FEATURES = 8
+"""Per neighbour slot of the "full+memory" observation (see `memory_features`)."""
+
+
+def update_tracks(state: WorldState, sensing_range: float) -> None:
+    """Update the robot's tracks after a step (in place; see the module docstring)."""
+    dt = state.dt[:, None]
+    v = state.vel
+    old = state.track_vel
+    seen = state.track_seen
+    rel = state.pos - state.pos[:, ROBOT : ROBOT + 1]
+    near = state.present & (np.hypot(rel[..., 0], rel[..., 1]) <= sensing_range)
+    near[:, ROBOT] = False
+    dot = (v * old).sum(axis=-1)
+    norms = np.hypot(v[..., 0], v[..., 1]) * np.hypot(old[..., 0], old[..., 1])
+    back = near & seen & (norms > MIN_SPEED**2) & (dot < TURN_BACK_COS * norms)
+    if back.any():
+        e_idx, i_idx = np.nonzero(back)
+        o = old[e_idx, i_idx]
+        u = o / np.hypot(o[:, 0], o[:, 1])[:, None]
+        moved = v[e_idx, i_idx] * dt[e_idx]
+        depth = 0.5 * (np.hypot(moved[:, 0], moved[:, 1]) + (moved * u).sum(axis=1))
+        state.track_turns[e_idx, i_idx, 1] = state.track_turns[e_idx, i_idx, 0]
+        state.track_turns[e_idx, i_idx, 0] = state.pos[e_idx, i_idx] - moved + depth[:, None] * u
+        state.track_n_turns[e_idx, i_idx] = np.minimum(2, state.track_n_turns[e_idx, i_idx] + 1)
+    state.track_prev_vel[:] = np.where((near & seen)[..., None], old, v)
+    state.track_vel[:] = np.where(near[..., None], v, old)
+    state.track_seen |= near
+
+
+def memory_features(state: WorldState, e_idx: np.ndarray, others: np.ndarray, heading: np.ndarray,
+                    origin: np.ndarray) -> np.ndarray:
+    """[M, S, 8] what the tracks say of the agents ``others`` [M, S] (indices into the agent axis of
+    environments ``e_idx`` [M]), in frames at ``origin`` [M, 2] with ``heading`` [M]:
+
+    | index | what |
+    | --- | --- |
+    | 0 | turn rate [rad/s]: the change of direction between the last two observed velocities over dt (0 when either is slower than `MIN_SPEED`, the speed changed by more than a tenth, or it turned by more than `MAX_TURN_RATE` in a step) |
+    | 1 | 1 if a remembered turning point lies ahead on its line of motion (within `ON_LINE`), else 0 |
+    | 2, 3 | that point's position in the frame [m] (the nearest ahead; zeros without one) |
+    | 4 | its distance ahead along the line [m] |
+    | 5 | 1 if the other remembered turning point exists (the agent paces between the two), else 0 |
+    | 6, 7 | that other point's position in the frame [m] (zeros without one) |
+    """
+    m, s = others.shape
+    out = np.zeros((m, s, MEMORY_FEATURES))
+    if m == 0 or s == 0:
+        return out
+    rows = e_idx[:, None]
+    vel = state.track_vel[rows, others]
+    prev = state.track_prev_vel[rows, others]
+    pos = state.pos[rows, others]
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    prev_speed = np.hypot(prev[..., 0], prev[..., 1])
+    omega = wrap_angle(np.arctan2(vel[..., 1], vel[..., 0]) - np.arctan2(prev[..., 1], prev[..., 0]))
+    steady = ((speed >= MIN_SPEED) & (prev_speed >= MIN_SPEED) & (np.abs(omega) <= MAX_TURN_RATE)
+              & (np.abs(speed - prev_speed) <= 0.1 * speed))
+    out[..., 0] = np.where(steady, omega, 0.0) / state.dt[e_idx][:, None]
+    turns = state.track_turns[rows, others]  # [M, S, 2, 2]
+    n_turns = state.track_n_turns[rows, others]
+    unit = vel / np.maximum(speed, 1e-12)[..., None]
+    rel = turns - pos[..., None, :]
+    along = (rel * unit[..., None, :]).sum(axis=-1)  # [M, S, 2]
+    off = np.abs(rel[..., 0] * unit[..., None, 1] - rel[..., 1] * unit[..., None, 0])
+    valid = (np.arange(2) < n_turns[..., None]) & (speed >= MIN_SPEED)[..., None]
+    ahead = valid & (along > 0.0) & (off < ON_LINE)
+    dist = np.where(ahead, along, np.inf)
+    first = np.argmin(dist, axis=-1)  # [M, S]
+    has = np.isfinite(np.take_along_axis(dist, first[..., None], -1)[..., 0])
+    other = 1 - first
+    point = np.take_along_axis(turns, first[..., None, None].repeat(2, -1), -2)[..., 0, :]
+    second = np.take_along_axis(turns, other[..., None, None].repeat(2, -1), -2)[..., 0, :]
+    has_second = has & (n_turns >= 2)
+    c, s_ = np.cos(heading)[:, None], np.sin(heading)[:, None]
+
+    def frame(p: np.ndarray) -> np.ndarray:
+        d = p - origin[:, None, :]
+        return np.stack([c * d[..., 0] + s_ * d[..., 1], -s_ * d[..., 0] + c * d[..., 1]], axis=-1)
+
+    out[..., 1] = has
+    out[..., 2:4] = np.where(has[..., None], frame(point), 0.0)
+    out[..., 4] = np.where(has, np.take_along_axis(along, first[..., None], -1)[..., 0], 0.0)
+    out[..., 5] = has_second
+    out[..., 6:8] = np.where(has_second[..., None], frame(second), 0.0)
+    return out
