@@ -42,6 +42,7 @@ import numpy as np
 from marl_evo.config import EnvConfig
 from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
 from marl_evo.executors import ChunkStore, fingerprint
+from marl_evo.fields import check_choice, check_int, check_keys
 from marl_evo.oracle.ceiling import ORACLE_VERSION, scenario_ceilings, summarize_ceilings
 from marl_evo.policies.registry import GA3C_PREFIX, RobotPolicy, load, split_navigator
 from marl_evo.render.episode import EpisodeRecorder
@@ -102,24 +103,16 @@ def load_suite(name_or_path: str | Path) -> Suite:
     if not path.is_file():
         raise ValueError(f"suite {str(name_or_path)!r}: no such file {str(path)!r}; expected one of {SUITE_NAMES} or a TOML path")
     data = tomllib.loads(path.read_text(encoding="utf-8"))
-    unknown = sorted(set(data) - _SUITE_KEYS)
-    if unknown:
-        raise ValueError(f"suite {path.name}: unknown keys {unknown}; allowed: {sorted(_SUITE_KEYS)}")
-    metric, start = data.get("metric", "success"), data.get("start", "config")
-    if metric not in _METRICS:
-        raise ValueError(f"suite {path.name}: metric = {metric!r}; expected one of {_METRICS}")
-    if start not in _STARTS:
-        raise ValueError(f"suite {path.name}: start = {start!r}; expected one of {_STARTS}")
+    where = f"suite {path.name}"
+    check_keys(where, data, _SUITE_KEYS)
+    metric = check_choice(where, "metric", data.get("metric", "success"), _METRICS, sep=": ")
+    start = check_choice(where, "start", data.get("start", "config"), _STARTS, sep=": ")
     for key in ("runs", "goals", "paper_runs"):
-        value = data.get(key, 1)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"suite {path.name}: {key} = {value!r}; expected a positive integer")
+        check_int(where, key, data.get(key, 1), 1, sep=": ")
     base = dict(data.get("base", {}))
     cells = []
     for raw in data.get("cells", []):
-        bad = sorted(set(raw) - _CELL_KEYS)
-        if bad:
-            raise ValueError(f"suite {path.name}: cell {raw.get('name')!r}: unknown keys {bad}; allowed: {sorted(_CELL_KEYS)}")
+        check_keys(f"{where}: cell {raw.get('name')!r}", raw, _CELL_KEYS)
         fields = {**base, **raw.get("config", {})}
         try:
             config = EnvConfig(**fields)
