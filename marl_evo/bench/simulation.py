@@ -15,6 +15,7 @@ import numpy as np
 
 from marl_evo.config import paper_ranges
 from marl_evo.crowd_env import ROBOT_NAME, CrowdNavParallelEnv
+from marl_evo.sensors.observation import reads_memory
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import build_scenario
 
@@ -50,9 +51,10 @@ def pettingzoo_steps_per_second(steps: int) -> tuple[float, float]:
     return steps / step_time, steps / (step_time + reset_time)
 
 
-def batched_steps_per_second(num_envs: int, steps: int) -> tuple[float, float]:
-    """(env-steps/s of step + observe, env-steps/s including auto-resets) for the batched core."""
-    sim = CrowdSimulation(_hardest(), num_envs, map_pool=64)
+def batched_steps_per_second(num_envs: int, steps: int, observation: str = "full") -> tuple[float, float]:
+    """(env-steps/s of step + observe, env-steps/s including auto-resets) for the batched core; with
+    ``observation = "full+memory"`` the simulation keeps the robot's tracks as well."""
+    sim = CrowdSimulation(_hardest(), num_envs, map_pool=64, track_neighbours=reads_memory(observation))
     sim.reset(list(range(num_envs)))
     rng = np.random.default_rng(0)
     actions = np.zeros((steps, num_envs, sim.num_agents, 2))
@@ -65,7 +67,7 @@ def batched_steps_per_second(num_envs: int, steps: int) -> tuple[float, float]:
     for k in range(steps):
         t0 = time.perf_counter()
         result = sim.step(actions[k])
-        sim.observe(robot)
+        sim.observe(robot, observation)
         t1 = time.perf_counter()
         step_time += t1 - t0
         done = np.flatnonzero(result.done[:, 0])
@@ -93,12 +95,14 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     pz, pz_reset = pettingzoo_steps_per_second(pz_steps)
     b1, b1_reset = batched_steps_per_second(1, batch_steps * 4)
     b64, b64_reset = batched_steps_per_second(64, batch_steps)
+    b64_memory, _ = batched_steps_per_second(64, batch_steps, "full+memory")
     return [
         ("PettingZoo env, hardest config, step", pz, "steps/s"),
         ("PettingZoo env, hardest config, with resets", pz_reset, "steps/s"),
         ("batched core E=1, step + robot observation", b1, "env-steps/s"),
         ("batched core E=64, step + robot observation", b64, "env-steps/s"),
         ("batched core E=64, with auto-resets (map pool 64)", b64_reset, "env-steps/s"),
+        ("batched core E=64, step + robot full+memory observation (tracks kept)", b64_memory, "env-steps/s"),
         ("scenario drawing, hardest config (18 pedestrians, map from the pool)", scenario_ms(_hardest(), 20 if quick else 200), "ms"),
         ("scenario drawing, 12 m square, 10 linear walkers (the learning rows' setting)", scenario_ms(_open_arena(), 20 if quick else 200), "ms"),
     ]

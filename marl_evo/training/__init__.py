@@ -7,7 +7,8 @@ A training TOML mirrors rsl-rl's runner config, plus the environment and the run
     iterations = 300              # PPO iterations in total (a resumed run goes on to this number)
     total_steps = 1000000         # optional: stop at this many environment steps, scoring steps included
     curriculum = "../curricula/ect.toml"  # optional: the curriculum that sets the design variables
-    observation = "full"          # "full" (lidar, goal, self, neighbours) or "ga3c" (the 138-vector)
+    observation = "full"          # "full" (lidar, goal, self, neighbours), "full+memory" (and what the robot's
+                                  # tracks remember of each neighbour: turn rate, turning points) or "ga3c"
     actions = "continuous"        # "continuous" (speed, turn) or "discrete" (the 11 GA3C-CADRL actions)
     learn_pedestrians = false     # true: pedestrians share the policy and walk to goals of their own
     map_pool = 64                 # maps cached per config (scenario building is the costly part)
