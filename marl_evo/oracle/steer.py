@@ -8,7 +8,9 @@ to the goal: the steps it rolls out plus the field's time to go where its safe p
 pedestrian ahead cuts a sequence short; the steps cut off count as spent). A sequence must stay safe
 for ``commit`` steps; ties go to the sequence that keeps the most room from the pedestrians, then to
 the one that does not wait first. With no such sequence it takes
-the one that stays safe longest. Turning a holonomic field into the actions of a robot that turns at a limited rate this way
+the one that stays safe longest; with no safe first action at all, the first in its order (``evade``
+False: the oracle's choice) or the one that keeps the most clearance from the walls and the predicted
+discs at the next step (``evade``: a standing robot in a walker's way steps aside). Turning a holonomic field into the actions of a robot that turns at a limited rate this way
 needs no replanning: the field covers every cell and step.
 """
 
@@ -63,6 +65,7 @@ def steer(
     x0, y0, h,
     room_cap,  # clearance [m] beyond which more room from pedestrians is not preferred
     commit,  # steps a sequence must stay safe for before anything else counts
+    evade=False,  # with no safe first action: the one that keeps the most clearance at the next step
 ):
     """(speed, turn, score) of the chosen first action; score = steps to the goal (UNSAFE + ... when no
     sequence is safe)."""
@@ -95,8 +98,16 @@ def steer(
                     first_safe = False
                     break
         if not first_safe:
-            if UNSAFE + horizon * 1.0e3 < best_score:
-                best_score = UNSAFE + horizon * 1.0e3
+            unsafe = UNSAFE + horizon * 1.0e3
+            if evade:  # the least overlap with the walls and the predicted discs at the next step
+                gap = _point_wall(x1, y1, walls, cand, nc) - radius - wall_margin
+                for p in range(ped_pos.shape[1]):
+                    c = math.hypot(x1 - ped_pos[1, p, 0], y1 - ped_pos[1, p, 1]) - radius - ped_r[p] - ped_margin[1]
+                    if c < gap:
+                        gap = c
+                unsafe += -1.0e2 * gap
+            if unsafe < best_score:
+                best_score = unsafe
                 best_speed = v1
                 best_turn = w1
             continue
