@@ -115,6 +115,8 @@ class PredictivePlanner(Controller):
         turn_rates, turning_points: the two memories of the crowd's history.
         evade: with no safe first action, take the one that keeps the most clearance at the next step
             instead of the first in the steering's order (`marl_evo.oracle.steer.steer`).
+        room: clearance [m] from the predicted discs up to which the steering prefers more, among
+            sequences of equal steps to the goal.
     """
 
     observation = None
@@ -122,7 +124,7 @@ class PredictivePlanner(Controller):
     def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
                  margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,
                  wall_margin: float = 0.02, hold: int = 8, commit: int = 3, turn_rates: bool = True,
-                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = False) -> None:
+                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = False, room: float = 1.0) -> None:
         if horizon < 2 + hold:
             raise ValueError(f"predictive: horizon = {horizon} must be at least 2 + hold = {2 + hold}")
         self.horizon = int(horizon)
@@ -138,6 +140,7 @@ class PredictivePlanner(Controller):
         self.turning_points = bool(turning_points)
         self.field_resolution = float(field_resolution)
         self.evade = bool(evade)
+        self.room = float(room)
         self._memory: dict[str, np.ndarray] | None = None
         self._static: dict[tuple[int, int], tuple] = {}
         self._walls: dict[int, tuple] = {}
@@ -249,7 +252,7 @@ class PredictivePlanner(Controller):
                                np.ascontiguousarray(ped_r, dtype=np.float64),
                                np.maximum(grow[: 3 + self.hold], self.step_margin),
                                np.ascontiguousarray(walls), self.wall_margin, float(goal[0]), float(goal[1]), 0.3,
-                               field, 0, terminal, x0, y0, h, 1.0, self.commit, self.evade)
+                               field, 0, terminal, x0, y0, h, self.room, self.commit, self.evade)
         return np.array([speed, turn])
 
     def _free_window(self, state: WorldState, e: int, radius: float, reach: float, x0: float, y0: float,
