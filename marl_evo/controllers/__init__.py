@@ -5,7 +5,13 @@ Importing this package registers the built-in controllers (their modules registe
 """
 
 from marl_evo.controllers import classical, policy, scripted  # noqa: F401  (registration side effects)
-from marl_evo.controllers.base import Controller, controller_names, make_controller, register_controller
+from marl_evo.controllers.base import (
+    Controller,
+    controller_class,
+    controller_names,
+    make_controller,
+    register_controller,
+)
 from marl_evo.controllers.policy import PolicyController
 from marl_evo.controllers.scripted import Circle, Linear, RandomWalk, Static, StraightToGoal
 
@@ -17,6 +23,7 @@ __all__ = [
     "RandomWalk",
     "Static",
     "StraightToGoal",
+    "controller_class",
     "controller_names",
     "make_controller",
     "register_controller",

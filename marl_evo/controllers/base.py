@@ -30,6 +30,9 @@ class Controller:
 
     name: ClassVar[str] = ""
     observation: ClassVar[str | None] = None
+    version: ClassVar[int] = 1
+    """Raised when what the controller does changes, so that stored results of the earlier one are not
+    taken for its own (`marl_evo.policies.registry.behaviour_version`)."""
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None) -> np.ndarray:
         raise NotImplementedError
@@ -58,6 +61,11 @@ _CONTROLLERS: Registry[type[Controller]] = Registry("controller", set_name=True)
 def register_controller(name: str) -> Callable[[type[Controller]], type[Controller]]:
     """Class decorator: register a controller class under ``name``."""
     return _CONTROLLERS.register(name)
+
+
+def controller_class(name: str) -> type[Controller]:
+    """The registered controller class ``name`` (a ValueError names the registered ones)."""
+    return _CONTROLLERS.get(name)
 
 
 def controller_names() -> tuple[str, ...]:

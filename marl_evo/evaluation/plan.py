@@ -25,7 +25,7 @@ from typing import Any
 from marl_evo.config import EnvConfig
 from marl_evo.evaluation.rollout import EpisodeRecord, limit_threads, run_seeds
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
-from marl_evo.policies.registry import ORACLE, RobotPolicy, load, split_navigator
+from marl_evo.policies.registry import ORACLE, RobotPolicy, behaviour_version, load, split_navigator
 from marl_evo.world.scenario import SCRIPTED_WALKERS
 
 __all__ = ["EvalPoint", "Protocol", "check_points", "make_chunks", "run_chunk", "run_plan"]
@@ -48,7 +48,11 @@ class EvalPoint:
     pedestrians: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"key": self.key, "config": self.config.to_dict(), "robot": self.robot, "pedestrians": self.pedestrians}
+        out = {"key": self.key, "config": self.config.to_dict(), "robot": self.robot, "pedestrians": self.pedestrians}
+        version = behaviour_version(self.robot)
+        if version != 1:  # a changed planner's stored chunks are not its own (earlier stores keep their key)
+            out["robot_version"] = version
+        return out
 
 
 @dataclass(frozen=True)

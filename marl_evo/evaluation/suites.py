@@ -44,7 +44,7 @@ from marl_evo.evaluation.rollout import NEAR_DISTANCE, wilson_interval
 from marl_evo.executors import ChunkStore, fingerprint
 from marl_evo.fields import check_choice, check_int, check_keys
 from marl_evo.oracle.ceiling import ORACLE_VERSION, scenario_ceilings, summarize_ceilings
-from marl_evo.policies.registry import GA3C_PREFIX, RobotPolicy, load, split_navigator
+from marl_evo.policies.registry import GA3C_PREFIX, RobotPolicy, behaviour_version, load, split_navigator
 from marl_evo.render.episode import EpisodeRecorder
 from marl_evo.simulation import CrowdSimulation
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map, draw_start_goal
@@ -305,7 +305,8 @@ def _spec_digest(spec: str) -> str:
     else:
         files = sorted(q for q in path.parent.glob(path.name + ".*") if q.is_file()) if path.name else []
         if not files:
-            return ""
+            version = behaviour_version(spec)
+            return "" if version == 1 else f"v{version}"  # a scripted planner: its version, not files
         for f in files:
             h.update(f.name.encode() + f.read_bytes())
     return h.hexdigest()[:16]

@@ -120,11 +120,12 @@ class PredictivePlanner(Controller):
     """
 
     observation = None
+    version = 2  # 2: hold 5, evade, room 2 m (1: hold 8, no evade, room 1 m)
 
     def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
                  margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,
-                 wall_margin: float = 0.02, hold: int = 8, commit: int = 3, turn_rates: bool = True,
-                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = False, room: float = 1.0) -> None:
+                 wall_margin: float = 0.02, hold: int = 5, commit: int = 3, turn_rates: bool = True,
+                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = True, room: float = 2.0) -> None:
         if horizon < 2 + hold:
             raise ValueError(f"predictive: horizon = {horizon} must be at least 2 + hold = {2 + hold}")
         self.horizon = int(horizon)

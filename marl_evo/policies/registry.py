@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from marl_evo.config import EnvConfig
-from marl_evo.controllers import Controller, PolicyController, controller_names, make_controller
+from marl_evo.controllers import Controller, PolicyController, controller_class, controller_names, make_controller
 from marl_evo.controllers.action_codes import decode_actions, decode_discrete, v_pref_from_observation
 from marl_evo.oracle.navigator import OracleController
 from marl_evo.planning.navigator import WaypointNavigator
@@ -256,6 +256,18 @@ def split_navigator(spec: str) -> tuple[str, str]:
     if inner.startswith(WALLS_OPTION):
         return NAVIGATOR_PREFIX + WALLS_OPTION, inner[len(WALLS_OPTION) :].strip()
     return NAVIGATOR_PREFIX, inner
+
+
+def behaviour_version(spec: str) -> int:
+    """The version of the planner a scripted spec names (`Controller.version`; the navigator's prefix
+    aside), 1 for every other spec: part of the fingerprint of stored results, whose files (checkpoints)
+    are hashed instead."""
+    name = split_navigator(spec)[1]
+    if name == PREDICTIVE:
+        return PredictivePlanner.version
+    if name in scripted_names():
+        return controller_class(name).version
+    return 1
 
 
 def spec_label(spec: str, *, checkpoint: bool = False) -> str:
