@@ -117,6 +117,9 @@ class PredictivePlanner(Controller):
             instead of the first in the steering's order (`marl_evo.oracle.steer.steer`).
         room: clearance [m] from the predicted discs up to which the steering prefers more, among
             sequences of equal steps to the goal.
+        reverse_steps: also keep clear, for this many steps, of every moving agent as if it turned back
+            now (a pacing walker at an end it has not been seen at, a random walker's new heading);
+            0: the prediction alone.
     """
 
     observation = None
@@ -125,7 +128,8 @@ class PredictivePlanner(Controller):
     def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
                  margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,
                  wall_margin: float = 0.02, hold: int = 5, commit: int = 3, turn_rates: bool = True,
-                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = True, room: float = 2.0) -> None:
+                 turning_points: bool = True, field_resolution: float = 0.2, evade: bool = True, room: float = 2.0,
+                 reverse_steps: int = 0) -> None:
         if horizon < 2 + hold:
             raise ValueError(f"predictive: horizon = {horizon} must be at least 2 + hold = {2 + hold}")
         self.horizon = int(horizon)
@@ -142,6 +146,9 @@ class PredictivePlanner(Controller):
         self.field_resolution = float(field_resolution)
         self.evade = bool(evade)
         self.room = float(room)
+        if not 0 <= int(reverse_steps) <= horizon:
+            raise ValueError(f"predictive: reverse_steps = {reverse_steps} must be in [0, horizon = {horizon}]")
+        self.reverse_steps = int(reverse_steps)
         self._memory: dict[str, np.ndarray] | None = None
         self._static: dict[tuple[int, int], tuple] = {}
         self._walls: dict[int, tuple] = {}
@@ -215,8 +222,10 @@ class PredictivePlanner(Controller):
         dt = float(state.dt[e])
         others = predict(state.pos[e, idx], m["vel"][e, idx], m["prev"][e, idx], m["turns"][e, idx],
                          m["n_turns"][e, idx], dt, self.horizon, self.turn_rates, self.turning_points)
-        radius = float(state.radius[e, n])
         ped_r = state.radius[e, idx]
+        if self.reverse_steps:
+            others, ped_r = self._with_reversals(others, ped_r, m["vel"][e, idx], dt)
+        radius = float(state.radius[e, n])
         v_max = float(state.v_max[e, n])
         step_len = v_max * dt
         # the window and its cells
@@ -255,6 +264,18 @@ class PredictivePlanner(Controller):
                                np.ascontiguousarray(walls), self.wall_margin, float(goal[0]), float(goal[1]), 0.3,
                                field, 0, terminal, x0, y0, h, self.room, self.commit, self.evade)
         return np.array([speed, turn])
+
+    def _with_reversals(self, others: np.ndarray, ped_r: np.ndarray, vel: np.ndarray,
+                        dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted centres [steps + 1, P, 2] and radii [P] with one more disc per moving agent: where
+        it would be had it turned back now, for ``reverse_steps`` steps (then far away: no disc)."""
+        moving = np.hypot(vel[:, 0], vel[:, 1]) >= MIN_SPEED
+        if not moving.any():
+            return others, ped_r
+        steps = np.arange(others.shape[0])[:, None, None]
+        back = others[0][None, moving] - vel[None, moving] * dt * steps
+        back[self.reverse_steps + 1 :] = 1e6
+        return np.concatenate([others, back], axis=1), np.concatenate([ped_r, ped_r[moving]])
 
     def _free_window(self, state: WorldState, e: int, radius: float, reach: float, x0: float, y0: float,
                      size: int) -> np.ndarray:

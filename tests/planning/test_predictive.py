@@ -106,3 +106,17 @@ def test_the_oracle_with_the_robot_turn_limit_solves_most_certified_episodes():
     read = against_ceiling([r.success for r in run_seeds(config, "oracle", seeds)], episode_ceilings(config, seeds))
     assert read["successes_ruled_out"] == 0 and read["of_ceiling"] >= 0.75
     assert math.isfinite(read["success"])
+
+
+def test_reverse_steps_add_a_turned_back_disc_per_moving_agent_for_that_many_steps():
+    planner = PredictivePlanner(reverse_steps=3)
+    pos = np.array([[1.0, 0.0], [4.0, 4.0]])
+    vel = np.array([[1.0, 0.0], [0.0, 0.0]])  # the second stands: no second disc
+    others = predict(pos, vel, vel, np.zeros((2, 2, 2)), np.zeros(2, np.int64), 0.2, 20)
+    more, radii = planner._with_reversals(others, np.array([0.3, 0.4]), vel, 0.2)
+    assert more.shape == (21, 3, 2) and radii.tolist() == [0.3, 0.4, 0.3]
+    np.testing.assert_allclose(more[:4, 2], [[1.0 - 0.2 * k, 0.0] for k in range(4)])
+    assert (more[4:, 2] > 1e5).all()  # then no disc
+    np.testing.assert_array_equal(more[:, :2], others)
+    with pytest.raises(ValueError, match="reverse_steps"):
+        PredictivePlanner(reverse_steps=30)
