@@ -59,8 +59,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "pedestrians) or complex (campus, forest, two room maps, an irregular room; three goals each) suite, "
         "from envs/suites/NAME.toml or a suite TOML path. Writes OUT/NAME.json, .md, .png and NAME-examples.png. "
         "Each finished (cell, policy) is saved in OUT/NAME-runs.jsonl: the same command again resumes, and more "
-        "--policies with the same OUT run only the new ones (results are kept per suite, run count, batch size and "
-        "policy file, not per code version: after changing the code, use --fresh or a new OUT).",
+        "--policies with the same OUT run only the new ones (results are kept per suite, run count, batch size, "
+        "policy file and planner version, not per code version: after changing the code, use --fresh or a new OUT).",
     )
     p.add_argument("suite", help="static, dynamic, complex, or the path of a suite TOML")
     p.add_argument("--policies", default=None,
