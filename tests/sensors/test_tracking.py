@@ -63,17 +63,22 @@ def test_the_memory_block_follows_the_full_observation_and_the_world_is_untouche
     assert np.abs(block).sum() > 0
 
 
-def test_a_circle_walkers_turn_rate_is_its_angular_speed():
-    config = OPEN.replace(pedestrian_policy=1.0, pedestrian_number=12, map_family="open")
+def _robot_observations(config, seed: int, steps: int):
+    """(simulation, layout, the robot's "full+memory" observation after each step) of a standing robot."""
     sim = CrowdSimulation(config, 1, robot_controller="static", track_neighbours=True)
-    sim.reset([6])
+    sim.reset([seed])
     layout = FullLayout(config.lidar_beams, config.max_neighbours, memory=True)
     mask = np.zeros((1, sim.num_agents), bool)
     mask[0, ROBOT] = True
-    checked = 0
-    for _ in range(40):
+    for _ in range(steps):
         sim.step()
-        obs = sim.observe(mask, "full+memory")[0]
+        yield sim, layout, sim.observe(mask, "full+memory")[0]
+
+
+def test_a_circle_walkers_turn_rate_is_its_angular_speed():
+    config = OPEN.replace(pedestrian_policy=1.0, pedestrian_number=12, map_family="open")
+    checked = 0
+    for sim, layout, obs in _robot_observations(config, 6, 40):
         rates = obs[layout.memory_block].reshape(-1, MEMORY_FEATURES)[:, 0]
         # the slots' agents: match each slot's relative position to the agents'
         rel = obs[layout.neighbours].reshape(-1, 7)[:, :2]
@@ -90,15 +95,8 @@ def test_a_circle_walkers_turn_rate_is_its_angular_speed():
 
 def test_a_pacing_walkers_turning_points_lie_ahead_on_its_line():
     config = OPEN.replace(pedestrian_policy=0.0, map_family="open")
-    sim = CrowdSimulation(config, 1, robot_controller="static", track_neighbours=True)
-    sim.reset([7])
-    layout = FullLayout(config.lidar_beams, config.max_neighbours, memory=True)
-    mask = np.zeros((1, sim.num_agents), bool)
-    mask[0, ROBOT] = True
     both = 0
-    for _ in range(150):
-        sim.step()
-        obs = sim.observe(mask, "full+memory")[0]
+    for _sim, layout, obs in _robot_observations(config, 7, 150):
         memory = obs[layout.memory_block].reshape(-1, MEMORY_FEATURES)
         neigh = obs[layout.neighbours].reshape(-1, 7)
         for slot in np.flatnonzero(memory[:, 1] == 1):
