@@ -9,8 +9,8 @@ pedestrian ahead cuts a sequence short; the steps cut off count as spent). A seq
 for ``commit`` steps; ties go to the sequence that keeps the most room from the pedestrians, then to
 the one that does not wait first. With no such sequence it takes
 the one that stays safe longest; with no safe first action at all, the first in its order (``evade``
-False: the oracle's choice) or the one that keeps the most clearance from the walls and the predicted
-discs at the next step (``evade``: a standing robot in a walker's way steps aside). Turning a holonomic field into the actions of a robot that turns at a limited rate this way
+False: the oracle's choice) or, among those clear of the walls, the one that keeps the most clearance
+from the predicted discs at the next step (``evade``: a standing robot in a walker's way steps aside). Turning a holonomic field into the actions of a robot that turns at a limited rate this way
 needs no replanning: the field covers every cell and step.
 """
 
@@ -99,13 +99,16 @@ def steer(
                     break
         if not first_safe:
             unsafe = UNSAFE + horizon * 1.0e3
-            if evade:  # the least overlap with the walls and the predicted discs at the next step
-                gap = _point_wall(x1, y1, walls, cand, nc) - radius - wall_margin
+            if evade:  # clear of the walls first, then the least overlap with the predicted discs next step
+                if _point_wall(x1, y1, walls, cand, nc) < radius + wall_margin:
+                    unsafe += 1.0e5
+                gap = np.inf
                 for p in range(ped_pos.shape[1]):
                     c = math.hypot(x1 - ped_pos[1, p, 0], y1 - ped_pos[1, p, 1]) - radius - ped_r[p] - ped_margin[1]
                     if c < gap:
                         gap = c
-                unsafe += -1.0e2 * gap
+                if gap < 0.0:
+                    unsafe += -1.0e2 * gap
             if unsafe < best_score:
                 best_score = unsafe
                 best_speed = v1
