@@ -21,6 +21,8 @@ from typing import Any
 
 import tomli_w
 
+from marl_evo.fields import check_int, check_number
+
 DESIGN_VARIABLES: tuple[str, ...] = (
     "room_number",
     "room_size",
@@ -51,31 +53,12 @@ class _Bound:
     low_open: bool = False
     allow_inf: bool = False
 
-    def describe(self) -> str:
-        kind = "an integer" if self.integer else "a number"
-        left = "(" if self.low_open else "["
-        text = f"{kind} in {left}{self.low:g}, {self.high:g}]"
-        return text + (" or inf" if self.allow_inf else "")
-
 
 def _check_number(owner: str, name: str, value: Any, bound: _Bound) -> float | int:
-    where = f"{owner}.{name}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where} = {value!r}: expected {bound.describe()}, got {type(value).__name__}")
-    if isinstance(value, float) and math.isnan(value):
-        raise ValueError(f"{where} = nan: expected {bound.describe()}")
-    if math.isinf(value):
-        if bound.allow_inf and value > 0:
-            return math.inf
-        raise ValueError(f"{where} = {value}: expected {bound.describe()}")
+    """The field checks of `marl_evo.fields`, by the field's bound."""
     if bound.integer:
-        if isinstance(value, float) and not value.is_integer():
-            raise ValueError(f"{where} = {value!r}: expected {bound.describe()}")
-        value = int(value)
-    too_low = value <= bound.low if bound.low_open else value < bound.low
-    if too_low or value > bound.high:
-        raise ValueError(f"{where} = {value!r}: expected {bound.describe()}")
-    return value if bound.integer else float(value)
+        return check_int(owner, name, value, int(bound.low), int(bound.high), whole_floats=True)
+    return check_number(owner, name, value, bound.low, bound.high, low_open=bound.low_open, allow_inf=bound.allow_inf)
 
 
 def _check_convexity(owner: str, value: Any) -> float:

@@ -3,8 +3,8 @@ where the field is, its name, the value and what is allowed (one line, for the c
 
 ``where`` is the file or table (e.g. ``"policies/x.toml"`` or ``"ECTOptions"``) and ``sep`` what joins it
 to the field name: ``"."`` for an option of a table (``ECTOptions.gate = 2``), ``": "`` for a key of a
-file (``policies/x.toml: iterations = 0``). One set of checks for the training config, the curriculum
-options and the study config.
+file (``policies/x.toml: iterations = 0``). One set of checks for the environment config, the training
+config, the curriculum options, the study config and the suites.
 """
 
 from __future__ import annotations
@@ -16,24 +16,36 @@ from typing import Any
 __all__ = ["check_choice", "check_int", "check_keys", "check_number"]
 
 
-def check_int(where: str, name: str, value: Any, low: int, high: int | None = None, *, sep: str = ".") -> int:
-    """An integer in [low, high] (no upper bound when ``high`` is None); booleans are refused."""
+def _not_a_number(value: Any) -> str:
+    """The end of a message for a value of the wrong type ("" for a number of the right type)."""
+    return f", got {type(value).__name__}" if isinstance(value, bool) or not isinstance(value, (int, float)) else ""
+
+
+def check_int(where: str, name: str, value: Any, low: int, high: int | None = None, *, sep: str = ".",
+              whole_floats: bool = False) -> int:
+    """An integer in [low, high] (no upper bound when ``high`` is None); booleans are refused, and floats
+    unless ``whole_floats`` (then a whole float such as 3.0 is taken as 3)."""
     allowed = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
-    if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
-        raise ValueError(f"{where}{sep}{name} = {value!r}: expected {allowed}")
+    whole = (whole_floats and isinstance(value, float) and math.isfinite(value) and value.is_integer())
+    if (isinstance(value, bool) or not (isinstance(value, int) or whole) or value < low
+            or (high is not None and value > high)):
+        raise ValueError(f"{where}{sep}{name} = {value!r}: expected {allowed}{_not_a_number(value)}")
     return int(value)
 
 
 def check_number(where: str, name: str, value: Any, low: float, high: float, *, low_open: bool = False,
-                 high_open: bool = False, sep: str = ".") -> float:
-    """A finite number in the interval (ends open or closed; an infinite end means unbounded)."""
+                 high_open: bool = False, allow_inf: bool = False, sep: str = ".") -> float:
+    """A finite number in the interval (ends open or closed; an infinite end means unbounded), or +inf
+    with ``allow_inf``."""
     left, right = "(" if low_open or math.isinf(low) else "[", ")" if high_open or math.isinf(high) else "]"
-    allowed = f"a number in {left}{low:g}, {high:g}{right}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{where}{sep}{name} = {value!r}: expected {allowed}")
+    allowed = f"a number in {left}{low:g}, {high:g}{right}" + (" or inf" if allow_inf else "")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        raise ValueError(f"{where}{sep}{name} = {value!r}: expected {allowed}{_not_a_number(value)}")
+    if allow_inf and value == math.inf:
+        return math.inf
     below = value <= low if low_open else value < low
     above = value >= high if high_open else value > high
-    if below or above:
+    if not math.isfinite(value) or below or above:
         raise ValueError(f"{where}{sep}{name} = {value!r}: expected {allowed}")
     return float(value)
 

@@ -34,7 +34,13 @@ import numpy as np
 import torch
 
 from marl_evo.config import EnvConfig
-from marl_evo.controllers import Controller, PolicyController, controller_class, controller_names, make_controller
+from marl_evo.controllers import (
+    Controller,
+    PolicyController,
+    controller_class,
+    controller_names,
+    make_controller,
+)
 from marl_evo.controllers.action_codes import decode_actions, decode_discrete, v_pref_from_observation
 from marl_evo.oracle.navigator import OracleController
 from marl_evo.planning.navigator import WaypointNavigator

@@ -32,7 +32,7 @@ def _cornered(ped_xy: tuple[float, float], evade: bool):
 def test_with_no_safe_action_evade_keeps_the_most_clearance(ped_xy):
     _, _, score, plain = _cornered(ped_xy, evade=False)
     assert score >= UNSAFE  # nothing is safe
-    speed, turn, _, evading = _cornered(ped_xy, evade=True)
+    _, _, _, evading = _cornered(ped_xy, evade=True)
     assert evading >= plain
     # no other first action keeps more clearance at the next step
     best = max(math.hypot(v * 0.2 * math.cos(w * math.pi / 6) - ped_xy[0],
