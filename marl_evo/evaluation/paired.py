@@ -68,7 +68,7 @@ def paired_difference(a: Mapping[str, Any], b: Mapping[str, Any], outcome: str =
     boot = sums[picks].sum(axis=1) / counts[picks].sum(axis=1)
     low, high = np.quantile(boot, [0.025, 0.975])
     out = {
-        "outcome": outcome, "episodes": int(len(va)), "groups": int(len(labels)), "by": by,
+        "outcome": outcome, "episodes": len(va), "groups": len(labels), "by": by,
         "a": float(va.mean()), "b": float(vb.mean()), "difference": float(diff.mean()),
         "low": float(low), "high": float(high),
     }
@@ -80,8 +80,9 @@ def paired_difference(a: Mapping[str, Any], b: Mapping[str, Any], outcome: str =
 
 def format_paired(rows: Sequence[Mapping[str, Any]], name_a: str, name_b: str) -> str:
     """A Markdown table of `paired_difference` results, one row per outcome."""
-    lines = [f"| outcome | episodes ({'configs' if rows and rows[0]['by'] == 'config' else 'episodes'} resampled) "
-             f"| {name_a} | {name_b} | difference [95%] |", "| --- | ---: | ---: | ---: | ---: |"]
+    unit = "configs" if rows and rows[0]["by"] == "config" else "episodes"
+    lines = [f"| outcome | episodes ({unit} resampled) | {name_a} | {name_b} | difference [95%] |",
+             "| --- | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['outcome']} | {r['episodes']} ({r['groups']}) | {r['a']:.3f} | {r['b']:.3f} | "
                      f"{r['difference']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] |")
