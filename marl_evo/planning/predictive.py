@@ -32,6 +32,7 @@ from marl_evo.controllers.base import Controller
 from marl_evo.controllers.classical import navigation_field
 from marl_evo.oracle.reach import UNREACHABLE, move_offsets, move_widths, time_to_go
 from marl_evo.oracle.steer import steer
+from marl_evo.sensors.tracking import MAX_TURN_RATE, MIN_SPEED, ON_LINE, remember
 from marl_evo.world.geometry import segment_distance
 from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import WorldState
@@ -40,12 +41,7 @@ __all__ = ["PredictivePlanner", "predict"]
 
 SPEEDS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 TURNS = np.linspace(-1.0, 1.0, 7)
-MIN_SPEED = 0.05
-"""Speed [m/s] below which an observed velocity has no direction."""
-MAX_TURN_RATE = 0.6
-"""Heading change [rad per step] above which a change of direction is a turn back, not a curve."""
-ON_LINE = 0.3
-"""Distance [m] from an agent's line of motion within which a remembered turning point lies on it."""
+
 
 
 def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.ndarray, n_turns: np.ndarray,
@@ -184,24 +180,8 @@ class PredictivePlanner(Controller):
         near &= np.hypot(*(state.pos[e] - state.pos[e, me]).T) <= self.sensing_range
         if m["step"][e] != state.step_count[e]:
             m["step"][e] = state.step_count[e]
-            dt = float(state.dt[e])
-            v = state.vel[e]
-            old = m["vel"][e]
-            seen = m["seen"][e]
-            dot = (v * old).sum(axis=1)
-            norms = np.hypot(*v.T) * np.hypot(*old.T)
-            back = near & seen & (norms > MIN_SPEED**2) & (dot < -0.5 * norms)
-            for j in np.flatnonzero(back):
-                # it reached the point mid-step and walked back the rest: the extreme point along its old line
-                u = old[j] / math.hypot(*old[j])
-                moved = v[j] * dt
-                depth = 0.5 * (math.hypot(*moved) + moved @ u)
-                m["turns"][e, j, 1] = m["turns"][e, j, 0]
-                m["turns"][e, j, 0] = state.pos[e, j] - moved + depth * u
-                m["n_turns"][e, j] = min(2, m["n_turns"][e, j] + 1)
-            m["prev"][e] = np.where((near & seen)[:, None], old, v)
-            m["vel"][e] = np.where(near[:, None], v, old)
-            m["seen"][e] = seen | near
+            remember(state.pos[e], state.vel[e], near, float(state.dt[e]), m["vel"][e], m["prev"][e],
+                     m["turns"][e], m["n_turns"][e], m["seen"][e])
         return near
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,

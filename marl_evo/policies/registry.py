@@ -47,7 +47,7 @@ from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.planning.predictive import PredictivePlanner
 from marl_evo.policies.ga3c_cadrl import GA3CCADRL
 from marl_evo.sensors.estimation import EstimatedSensing
-from marl_evo.sensors.observation import observation_size
+from marl_evo.sensors.observation import FULL_KINDS, observation_size
 
 __all__ = [
     "NAVIGATOR_PREFIX",
@@ -480,7 +480,7 @@ def _check_fits(policy: RobotPolicy, config: EnvConfig) -> None:
     need = observation_size(policy.observation, config.lidar_beams, config.max_neighbours)
     if need != int(policy.meta["obs_dim"]):
         detail = ""
-        if policy.observation in ("full", "full+memory"):
+        if policy.observation in FULL_KINDS:
             detail = (
                 f" (trained with lidar_beams = {policy.meta.get('lidar_beams')}, max_neighbours = "
                 f"{policy.meta.get('max_neighbours')}; the config has {config.lidar_beams} and {config.max_neighbours})"

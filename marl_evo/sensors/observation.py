@@ -30,7 +30,9 @@ from marl_evo.sensors.tracking import MEMORY_FEATURES, memory_features
 from marl_evo.world.geometry import lidar_scan
 from marl_evo.world.state import WorldState
 
-OBSERVATION_KINDS = ("full", "full+memory", "ga3c")
+FULL_KINDS = ("full", "full+memory")
+"""The kinds laid out as `FullLayout` says (lidar, goal, self, neighbours, and the memory block)."""
+OBSERVATION_KINDS = (*FULL_KINDS, "ga3c")
 NEIGHBOUR_FEATURES = 7
 
 
@@ -77,7 +79,7 @@ class FullLayout:
 
 
 def observation_size(kind: str, lidar_beams: int, max_neighbours: int) -> int:
-    if kind in ("full", "full+memory"):
+    if kind in FULL_KINDS:
         return FullLayout(lidar_beams, max_neighbours, reads_memory(kind)).size
     if kind == "ga3c":
         return GA3C_OBS_SIZE
@@ -105,7 +107,7 @@ def observe(
             state.pos, state.vel, state.heading, state.radius, state.v_max, state.goal, state.present, observers
         )
         return full[observers]
-    if kind not in ("full", "full+memory"):
+    if kind not in FULL_KINDS:
         raise ValueError(f"unknown observation kind {kind!r}; expected one of {OBSERVATION_KINDS}")
     e_idx, i_idx = np.nonzero(observers)
     layout = FullLayout(lidar_beams, max_neighbours, reads_memory(kind))

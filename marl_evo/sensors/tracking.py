@@ -25,7 +25,7 @@ import numpy as np
 from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import ROBOT, WorldState
 
-__all__ = ["MEMORY_FEATURES", "MIN_SPEED", "ON_LINE", "memory_features", "update_tracks"]
+__all__ = ["MAX_TURN_RATE", "MEMORY_FEATURES", "MIN_SPEED", "ON_LINE", "memory_features", "remember", "update_tracks"]
 
 MIN_SPEED = 0.05
 """Speed [m/s] below which an observed velocity has no direction."""
@@ -42,28 +42,35 @@ MEMORY_FEATURES = 8
 
 def update_tracks(state: WorldState, sensing_range: float) -> None:
     """Update the robot's tracks after a step (in place; see the module docstring)."""
-    dt = state.dt[:, None]
-    v = state.vel
-    old = state.track_vel
-    seen = state.track_seen
     rel = state.pos - state.pos[:, ROBOT : ROBOT + 1]
     near = state.present & (np.hypot(rel[..., 0], rel[..., 1]) <= sensing_range)
     near[:, ROBOT] = False
+    remember(state.pos, state.vel, near, state.dt[:, None], state.track_vel, state.track_prev_vel,
+             state.track_turns, state.track_n_turns, state.track_seen)
+
+
+def remember(pos: np.ndarray, v: np.ndarray, near: np.ndarray, dt: np.ndarray | float, vel: np.ndarray,
+             prev: np.ndarray, turns: np.ndarray, n_turns: np.ndarray, seen: np.ndarray) -> None:
+    """One step of a memory of agents [..., N] (any leading axes), in place: the agents ``near`` now, at
+    ``pos`` with last-step velocity ``v`` (``dt`` broadcast to [..., N]), update their last two
+    velocities (``vel``, ``prev``), turning points (``turns`` [..., N, 2, 2], newest first, and
+    ``n_turns``) and ``seen``; the others keep what was last seen. The robot's tracks and the
+    `predictive` planner's own memory are both kept by it."""
+    old = vel
     dot = (v * old).sum(axis=-1)
     norms = np.hypot(v[..., 0], v[..., 1]) * np.hypot(old[..., 0], old[..., 1])
     back = near & seen & (norms > MIN_SPEED**2) & (dot < TURN_BACK_COS * norms)
     if back.any():
-        e_idx, i_idx = np.nonzero(back)
-        o = old[e_idx, i_idx]
+        o = old[back]
         u = o / np.hypot(o[:, 0], o[:, 1])[:, None]
-        moved = v[e_idx, i_idx] * dt[e_idx]
+        moved = v[back] * np.broadcast_to(dt, back.shape)[back][:, None]
         depth = 0.5 * (np.hypot(moved[:, 0], moved[:, 1]) + (moved * u).sum(axis=1))
-        state.track_turns[e_idx, i_idx, 1] = state.track_turns[e_idx, i_idx, 0]
-        state.track_turns[e_idx, i_idx, 0] = state.pos[e_idx, i_idx] - moved + depth[:, None] * u
-        state.track_n_turns[e_idx, i_idx] = np.minimum(2, state.track_n_turns[e_idx, i_idx] + 1)
-    state.track_prev_vel[:] = np.where((near & seen)[..., None], old, v)
-    state.track_vel[:] = np.where(near[..., None], v, old)
-    state.track_seen |= near
+        turns[back, 1] = turns[back, 0]
+        turns[back, 0] = pos[back] - moved + depth[:, None] * u
+        n_turns[back] = np.minimum(2, n_turns[back] + 1)
+    prev[...] = np.where((near & seen)[..., None], old, v)
+    vel[...] = np.where(near[..., None], v, old)
+    seen |= near
 
 
 def memory_features(state: WorldState, e_idx: np.ndarray, others: np.ndarray, heading: np.ndarray,

@@ -21,7 +21,7 @@ from marl_evo.config import EnvConfig, load_toml
 from marl_evo.controllers.action_codes import ACTION_KINDS
 from marl_evo.fields import check_keys
 from marl_evo.policies.registry import load as load_policy
-from marl_evo.sensors.observation import OBSERVATION_KINDS
+from marl_evo.sensors.observation import FULL_KINDS, OBSERVATION_KINDS
 from marl_evo.training.curriculum import curriculum_config
 from marl_evo.training.imitation import resolve_teacher
 from marl_evo.vec_env import GOAL_KINDS
@@ -91,7 +91,7 @@ def default_models(observation: str, actions: str) -> tuple[dict[str, Any], dict
         if actions == "discrete"
         else {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "log"}
     )
-    if observation in ("full", "full+memory"):
+    if observation in FULL_KINDS:
         memory = {"neighbour_memory": True} if observation == "full+memory" else {}
         return (
             {"class_name": f"{_MODELS}:LidarModel", "hidden_dims": [256, 256], **memory, "distribution_cfg": dist},
