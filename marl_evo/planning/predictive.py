@@ -6,7 +6,8 @@ remembers what it saw. Each step it
 
 1. updates its memory of every agent in range: the last two velocities (a turn rate: a circle walker
    keeps its curvature) and the points where the agent was seen to turn back (a linear walker paces
-   one segment between two such points);
+   one segment between two such points), and where each agent seen at the episode's start stood (a
+   linear walker's start is one end of its segment);
 2. predicts every agent ``horizon`` steps ahead: on a circle where it turns steadily; otherwise
    straight on at its speed, turning back at a remembered turning point ahead on its line and walking
    back towards the other one; otherwise at constant velocity;
@@ -116,16 +117,20 @@ class PredictivePlanner(Controller):
         reverse_steps: also keep clear, for this many steps, of every moving agent as if it turned back
             now (a pacing walker at an end it has not been seen at, a random walker's new heading);
             0: the prediction alone.
+        start_turns: remember where each agent seen at the episode's first step stood as a turning point
+            of it (a scripted linear walker paces between its start and a far end, a random walker walks
+            its chain out and back to its start): a pacing walker seen to turn back once at its far end
+            is then known to pace between the two, instead of being predicted straight on past its start.
     """
 
     observation = None
-    version = 2  # 2: hold 5, evade, room 2 m (1: hold 8, no evade, room 1 m)
+    version = 3  # 3: start_turns; 2: hold 5, evade, room 2 m (1: hold 8, no evade, room 1 m)
 
     def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
                  margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,
                  wall_margin: float = 0.02, hold: int = 5, commit: int = 3, turn_rates: bool = True,
                  turning_points: bool = True, field_resolution: float = 0.2, evade: bool = True, room: float = 2.0,
-                 reverse_steps: int = 0) -> None:
+                 reverse_steps: int = 0, start_turns: bool = True) -> None:
         if horizon < 2 + hold:
             raise ValueError(f"predictive: horizon = {horizon} must be at least 2 + hold = {2 + hold}")
         self.horizon = int(horizon)
@@ -145,6 +150,7 @@ class PredictivePlanner(Controller):
         if not 0 <= int(reverse_steps) <= horizon:
             raise ValueError(f"predictive: reverse_steps = {reverse_steps} must be in [0, horizon = {horizon}]")
         self.reverse_steps = int(reverse_steps)
+        self.start_turns = bool(start_turns)
         self._memory: dict[str, np.ndarray] | None = None
         self._static: dict[tuple[int, int], tuple] = {}
         self._walls: dict[int, tuple] = {}
@@ -182,6 +188,9 @@ class PredictivePlanner(Controller):
             m["step"][e] = state.step_count[e]
             remember(state.pos[e], state.vel[e], near, float(state.dt[e]), m["vel"][e], m["prev"][e],
                      m["turns"][e], m["n_turns"][e], m["seen"][e])
+            if self.start_turns and state.step_count[e] == 0:  # where each agent starts: an end of its walk
+                m["turns"][e, near, 0] = state.pos[e, near]
+                m["n_turns"][e, near] = 1
         return near
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,

@@ -120,3 +120,48 @@ def test_reverse_steps_add_a_turned_back_disc_per_moving_agent_for_that_many_ste
     np.testing.assert_array_equal(more[:, :2], others)
     with pytest.raises(ValueError, match="reverse_steps"):
         PredictivePlanner(reverse_steps=30)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_where_a_walker_started_is_remembered_as_its_turning_point(seed):
+    """With ``start_turns`` every agent seen at the episode's first step has its start as a turning
+    point; a linear walker that turned back at its far end is then known to pace between the two, so
+    the next 3 s of it are predicted as well as after two seen turns (without: straight on past its
+    start)."""
+    config = paper_ranges().moderate().replace(room_number=0, pedestrian_policy=0.0, pedestrian_number=10,
+                                               end_on_collision=False)
+    scenario = build_scenario(config, seed)
+    truth = record_futures([scenario])[0].positions
+    planners = {k: PredictivePlanner(start_turns=k) for k in (False, True)}
+    sims = {}
+    for k, planner in planners.items():
+        sims[k] = CrowdSimulation(config, 1, controllers={"p": planner}, robot_controller="static")
+        sims[k].reset([seed])
+        planner.reset(sims[k].state, np.array([0]))
+        planner._observe(sims[k].state, 0, 0)
+    starts = sims[True].state.pos[0].copy()
+    idx = np.arange(1, sims[True].state.present[0].sum())
+    m = planners[True]._memory
+    np.testing.assert_array_equal(m["turns"][0, idx, 0], starts[idx])
+    assert (m["n_turns"][0, idx] == 1).all()
+    assert (planners[False]._memory["n_turns"][0] == 0).all()
+    errors = {False: [], True: []}
+    for step in range(1, 120):
+        for k, planner in planners.items():
+            sims[k].step()
+            planner._observe(sims[k].state, 0, 0)
+        mt, mf = planners[True]._memory, planners[False]._memory
+        once = idx[mf["n_turns"][0, idx] == 1]  # seen to turn back once: at the far end of its walk
+        if len(once) == 0:
+            continue
+        assert (mt["n_turns"][0, once] == 2).all()
+        np.testing.assert_allclose(mt["turns"][0, once, 1], starts[once])
+        if step + 15 >= len(truth):
+            continue
+        for k, mem in ((True, mt), (False, mf)):
+            out = predict(sims[k].state.pos[0, once], mem["vel"][0, once], mem["prev"][0, once],
+                          mem["turns"][0, once], mem["n_turns"][0, once], 0.2, 15)
+            errors[k].append(np.hypot(*(out[15] - truth[step + 15, once - 1]).T).mean())  # truth: walkers only
+    assert len(errors[True]) >= 10
+    assert np.mean(errors[True]) < 0.5 * np.mean(errors[False])
+

@@ -18,9 +18,10 @@ OPEN = paper_ranges().moderate().replace(room_number=0, pedestrian_number=10, en
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_the_tracks_are_the_predictive_planners_memory(seed):
     """Both remember the same of every agent in range: last two velocities and turning points (the
-    planner registers what it sees at step 0 already, so they agree from the second step on)."""
+    planner registers what it sees at step 0 already, so they agree from the second step on; the tracks
+    do not take the starts as turning points, ``start_turns``)."""
     config = OPEN.replace(pedestrian_policy=0.3)
-    planner = PredictivePlanner(sensing_range=config.lidar_range)
+    planner = PredictivePlanner(sensing_range=config.lidar_range, start_turns=False)
     sim = CrowdSimulation(config, 1, controllers={"p": planner}, robot_controller="static", track_neighbours=True)
     sim.reset([seed])
     planner.reset(sim.state, np.array([0]))
