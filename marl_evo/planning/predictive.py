@@ -44,57 +44,62 @@ SPEEDS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 TURNS = np.linspace(-1.0, 1.0, 7)
 
 
-
 def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.ndarray, n_turns: np.ndarray,
             dt: float, steps: int, turn_rates: bool = True, turning_points: bool = True) -> np.ndarray:
     """Predicted centres [steps + 1, P, 2] of P agents (index 0: now) from their position, last and
     previous velocity [P, 2], remembered turning points [P, 2, 2] (the newest first) and how many of them
-    [P]; see the module docstring."""
+    [P]; see the module docstring. All agents at once; speeds and headings by `math.hypot` and
+    `math.atan2` one agent at a time, so that the predictions are the same floats as agent by agent."""
     p = len(pos)
     out = np.empty((steps + 1, p, 2))
     out[0] = pos
-    for j in range(p):
-        v = vel[j]
-        speed = math.hypot(v[0], v[1])
-        if speed < MIN_SPEED:
-            out[1:, j] = pos[j]
-            continue
-        pv = prev_vel[j]
-        prev_speed = math.hypot(pv[0], pv[1])
-        omega = 0.0
-        if turn_rates and prev_speed >= MIN_SPEED:
-            omega = float(wrap_angle(math.atan2(v[1], v[0]) - math.atan2(pv[1], pv[0])))
-            if abs(omega) > MAX_TURN_RATE or abs(speed - prev_speed) > 0.1 * speed:
-                omega = 0.0
-        if abs(omega) > 1e-3:
-            angles = math.atan2(v[1], v[0]) + omega * np.arange(1, steps + 1)
-            steps_xy = speed * dt * np.stack([np.cos(angles), np.sin(angles)], -1)
-            out[1:, j] = pos[j] + np.cumsum(steps_xy, axis=0)
-            continue
-        unit = v / speed
-        ahead = None
-        if turning_points and n_turns[j] > 0:
-            for q in turns[j, : min(2, int(n_turns[j]))]:
-                rel = q - pos[j]
-                along = rel @ unit
-                if along > 0.0 and abs(rel[0] * unit[1] - rel[1] * unit[0]) < ON_LINE:
-                    ahead = along if ahead is None else min(ahead, along)
-        s = speed * dt * np.arange(1, steps + 1)
-        if ahead is None:
-            out[1:, j] = pos[j] + s[:, None] * unit
-            continue
-        # straight to the turning point, back towards the other one (or as far back), and so on
-        back = None
-        if n_turns[j] >= 2:
-            a, b = turns[j, 0], turns[j, 1]
-            back = float(np.hypot(*(a - b)))
-        leg = back if back is not None and back > ahead else 1e9  # one turning point: back for good
-        first = pos[j] + ahead * unit
-        t = s - ahead
-        out_s = np.where(t <= 0.0, s, 0.0)
-        phase = np.mod(np.maximum(t, 0.0), 2.0 * leg)
-        offset = np.where(phase <= leg, -phase, phase - 2.0 * leg)  # back along -unit, then forward again
-        out[1:, j] = np.where((t <= 0.0)[:, None], pos[j] + out_s[:, None] * unit, first + offset[:, None] * unit)
+    if p == 0:
+        return out
+    speed = np.array([math.hypot(x, y) for x, y in vel.tolist()])
+    heading = np.array([math.atan2(y, x) for x, y in vel.tolist()])
+    moving = speed >= MIN_SPEED
+    out[1:, ~moving] = pos[~moving]
+    omega = np.zeros(p)
+    if turn_rates:
+        prev_speed = np.array([math.hypot(x, y) for x, y in prev_vel.tolist()])
+        w = wrap_angle(heading - np.array([math.atan2(y, x) for x, y in prev_vel.tolist()]))
+        keep = (prev_speed >= MIN_SPEED) & ~((np.abs(w) > MAX_TURN_RATE) | (np.abs(speed - prev_speed) > 0.1 * speed))
+        omega = np.where(keep, w, 0.0)
+    k = np.arange(1, steps + 1)
+    circle = moving & (np.abs(omega) > 1e-3)
+    if circle.any():
+        angles = heading[circle][None, :] + omega[circle][None, :] * k[:, None]  # [S, C]
+        steps_xy = (speed[circle] * dt)[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+        out[1:, circle] = pos[circle][None] + np.cumsum(steps_xy, axis=0)
+    line = moving & ~circle
+    if not line.any():
+        return out
+    idx = np.flatnonzero(line)
+    unit = vel[idx] / speed[idx][:, None]
+    s = (speed[idx] * dt)[None, :] * k[:, None]  # [S, L]
+    ahead = np.full(len(idx), np.inf)
+    if turning_points:
+        for slot in range(2):
+            q = turns[idx, slot]
+            rel = q - pos[idx]
+            along = rel[:, 0] * unit[:, 0] + rel[:, 1] * unit[:, 1]
+            off = np.abs(rel[:, 0] * unit[:, 1] - rel[:, 1] * unit[:, 0])
+            ok = (np.minimum(2, n_turns[idx]) > slot) & (along > 0.0) & (off < ON_LINE)  # on its line, ahead
+            ahead = np.where(ok, np.minimum(ahead, along), ahead)
+    has = np.isfinite(ahead)  # straight to the turning point, back towards the other one (or as far back), ...
+    straight = pos[idx][None] + s[:, :, None] * unit[None]
+    if has.any():
+        a, b = turns[idx, 0], turns[idx, 1]
+        back = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
+        leg = np.where((n_turns[idx] >= 2) & (back > np.where(has, ahead, 0.0)), back, 1e9)
+        ah = np.where(has, ahead, 0.0)
+        first = pos[idx] + ah[:, None] * unit
+        t = s - ah[None, :]
+        phase = np.mod(np.maximum(t, 0.0), 2.0 * leg[None, :])
+        offset = np.where(phase <= leg[None, :], -phase, phase - 2.0 * leg[None, :])
+        turned = np.where((t <= 0.0)[:, :, None], straight, first[None] + offset[:, :, None] * unit[None])
+        straight = np.where(has[None, :, None], turned, straight)
+    out[1:, idx] = straight
     return out
 
 
