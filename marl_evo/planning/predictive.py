@@ -63,8 +63,8 @@ def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.nd
     if turn_rates:
         prev_speed = np.array([math.hypot(x, y) for x, y in prev_vel.tolist()])
         w = wrap_angle(heading - np.array([math.atan2(y, x) for x, y in prev_vel.tolist()]))
-        keep = (prev_speed >= MIN_SPEED) & ~((np.abs(w) > MAX_TURN_RATE) | (np.abs(speed - prev_speed) > 0.1 * speed))
-        omega = np.where(keep, w, 0.0)
+        steady = (np.abs(w) <= MAX_TURN_RATE) & (np.abs(speed - prev_speed) <= 0.1 * speed)
+        omega = np.where((prev_speed >= MIN_SPEED) & steady, w, 0.0)
     k = np.arange(1, steps + 1)
     circle = moving & (np.abs(omega) > 1e-3)
     if circle.any():
@@ -86,7 +86,8 @@ def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.nd
             off = np.abs(rel[:, 0] * unit[:, 1] - rel[:, 1] * unit[:, 0])
             ok = (np.minimum(2, n_turns[idx]) > slot) & (along > 0.0) & (off < ON_LINE)  # on its line, ahead
             ahead = np.where(ok, np.minimum(ahead, along), ahead)
-    has = np.isfinite(ahead)  # straight to the turning point, back towards the other one (or as far back), ...
+    # straight to the turning point, back towards the other one (or as far back), and so on
+    has = np.isfinite(ahead)
     straight = pos[idx][None] + s[:, :, None] * unit[None]
     if has.any():
         a, b = turns[idx, 0], turns[idx, 1]

@@ -126,8 +126,7 @@ def test_reverse_steps_add_a_turned_back_disc_per_moving_agent_for_that_many_ste
 def test_where_a_walker_started_is_remembered_as_its_turning_point(seed):
     """With ``start_turns`` every agent seen at the episode's first step has its start as a turning
     point; a linear walker that turned back at its far end is then known to pace between the two, so
-    the next 3 s of it are predicted as well as after two seen turns (without: straight on past its
-    start)."""
+    its next 3 s are predicted at least twice as close as without (straight on past its start)."""
     config = paper_ranges().moderate().replace(room_number=0, pedestrian_policy=0.0, pedestrian_number=10,
                                                end_on_collision=False)
     scenario = build_scenario(config, seed)
@@ -161,7 +160,24 @@ def test_where_a_walker_started_is_remembered_as_its_turning_point(seed):
         for k, mem in ((True, mt), (False, mf)):
             out = predict(sims[k].state.pos[0, once], mem["vel"][0, once], mem["prev"][0, once],
                           mem["turns"][0, once], mem["n_turns"][0, once], 0.2, 15)
-            errors[k].append(np.hypot(*(out[15] - truth[step + 15, once - 1]).T).mean())  # truth: walkers only
+            gap = out[15] - truth[step + 15, once - 1]  # truth: the walkers only
+            errors[k].append(np.hypot(gap[:, 0], gap[:, 1]).mean())
     assert len(errors[True]) >= 10
     assert np.mean(errors[True]) < 0.5 * np.mean(errors[False])
 
+
+def test_each_agents_prediction_is_the_same_alone_or_among_others():
+    """`predict` handles every agent at once; an agent's prediction does not depend on the others."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        p = int(rng.integers(1, 12))
+        pos = rng.uniform(-5, 5, (p, 2))
+        vel = rng.uniform(-2, 2, (p, 2)) * (rng.random((p, 1)) < 0.8)
+        prev = np.where(rng.random((p, 1)) < 0.5, vel, vel + rng.normal(0, 0.1, (p, 2)))
+        n = rng.integers(0, 3, p)
+        turns = pos[:, None, :] + vel[:, None, :] * rng.uniform(-3, 3, (p, 2, 1))
+        together = predict(pos, vel, prev, turns, n, 0.2, 20)
+        for j in range(p):
+            one = slice(j, j + 1)
+            alone = predict(pos[one], vel[one], prev[one], turns[one], n[one], 0.2, 20)
+            np.testing.assert_array_equal(together[:, j : j + 1], alone)
