@@ -33,7 +33,7 @@ from marl_evo.controllers.base import Controller
 from marl_evo.controllers.classical import navigation_field
 from marl_evo.oracle.reach import UNREACHABLE, move_offsets, move_widths, time_to_go
 from marl_evo.oracle.steer import steer
-from marl_evo.sensors.tracking import MAX_TURN_RATE, MIN_SPEED, ON_LINE, remember
+from marl_evo.sensors.tracking import MIN_SPEED, remember, steady_turn, turning_points_ahead
 from marl_evo.world.geometry import segment_distance
 from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import WorldState
@@ -62,9 +62,8 @@ def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.nd
     omega = np.zeros(p)
     if turn_rates:
         prev_speed = np.array([math.hypot(x, y) for x, y in prev_vel.tolist()])
-        w = wrap_angle(heading - np.array([math.atan2(y, x) for x, y in prev_vel.tolist()]))
-        steady = (np.abs(w) <= MAX_TURN_RATE) & (np.abs(speed - prev_speed) <= 0.1 * speed)
-        omega = np.where((prev_speed >= MIN_SPEED) & steady, w, 0.0)
+        omega = steady_turn(wrap_angle(heading - np.array([math.atan2(y, x) for x, y in prev_vel.tolist()])),
+                            speed, prev_speed)
     k = np.arange(1, steps + 1)
     circle = moving & (np.abs(omega) > 1e-3)
     if circle.any():
@@ -78,14 +77,8 @@ def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.nd
     unit = vel[idx] / speed[idx][:, None]
     s = (speed[idx] * dt)[None, :] * k[:, None]  # [S, L]
     ahead = np.full(len(idx), np.inf)
-    if turning_points:
-        for slot in range(2):
-            q = turns[idx, slot]
-            rel = q - pos[idx]
-            along = rel[:, 0] * unit[:, 0] + rel[:, 1] * unit[:, 1]
-            off = np.abs(rel[:, 0] * unit[:, 1] - rel[:, 1] * unit[:, 0])
-            ok = (np.minimum(2, n_turns[idx]) > slot) & (along > 0.0) & (off < ON_LINE)  # on its line, ahead
-            ahead = np.where(ok, np.minimum(ahead, along), ahead)
+    if turning_points:  # the nearest remembered turning point ahead on its line
+        ahead = turning_points_ahead(pos[idx], unit, turns[idx], n_turns[idx]).min(axis=-1)
     # straight to the turning point, back towards the other one (or as far back), and so on
     has = np.isfinite(ahead)
     straight = pos[idx][None] + s[:, :, None] * unit[None]

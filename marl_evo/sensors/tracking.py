@@ -25,7 +25,8 @@ import numpy as np
 from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import ROBOT, WorldState
 
-__all__ = ["MAX_TURN_RATE", "MEMORY_FEATURES", "MIN_SPEED", "ON_LINE", "memory_features", "remember", "update_tracks"]
+__all__ = ["MAX_TURN_RATE", "MEMORY_FEATURES", "MIN_SPEED", "ON_LINE", "memory_features", "remember", "steady_turn",
+           "turning_points_ahead", "update_tracks"]
 
 MIN_SPEED = 0.05
 """Speed [m/s] below which an observed velocity has no direction."""
@@ -73,6 +74,27 @@ def remember(pos: np.ndarray, v: np.ndarray, near: np.ndarray, dt: np.ndarray | 
     seen |= near
 
 
+
+def steady_turn(delta: np.ndarray, speed: np.ndarray, prev_speed: np.ndarray) -> np.ndarray:
+    """The change of direction ``delta`` [rad per step] between an agent's last two observed velocities
+    (of ``speed`` and ``prev_speed``) where it is a steady turn, else 0: both faster than `MIN_SPEED`,
+    the speed changed by at most a tenth, and the direction by at most `MAX_TURN_RATE` (more is a turn
+    back). A circle walker keeps this turn rate."""
+    steady = ((speed >= MIN_SPEED) & (prev_speed >= MIN_SPEED) & (np.abs(delta) <= MAX_TURN_RATE)
+              & (np.abs(speed - prev_speed) <= 0.1 * speed))
+    return np.where(steady, delta, 0.0)
+
+
+def turning_points_ahead(pos: np.ndarray, unit: np.ndarray, turns: np.ndarray, n_turns: np.ndarray) -> np.ndarray:
+    """[..., 2] the distance along its line of motion (through ``pos`` [..., 2], direction ``unit``) from
+    an agent to each of its remembered turning points ``turns`` [..., 2, 2] (the first ``n_turns``) that
+    lies ahead on that line, within `ON_LINE` of it; inf for the others."""
+    rel = turns - pos[..., None, :]
+    along = rel[..., 0] * unit[..., None, 0] + rel[..., 1] * unit[..., None, 1]
+    off = np.abs(rel[..., 0] * unit[..., None, 1] - rel[..., 1] * unit[..., None, 0])
+    ahead = (np.arange(2) < n_turns[..., None]) & (along > 0.0) & (off < ON_LINE)
+    return np.where(ahead, along, np.inf)
+
 def memory_features(state: WorldState, e_idx: np.ndarray, others: np.ndarray, heading: np.ndarray,
                     origin: np.ndarray) -> np.ndarray:
     """[M, S, 8] what the tracks say of the agents ``others`` [M, S] (indices into the agent axis of
@@ -98,20 +120,14 @@ def memory_features(state: WorldState, e_idx: np.ndarray, others: np.ndarray, he
     speed = np.hypot(vel[..., 0], vel[..., 1])
     prev_speed = np.hypot(prev[..., 0], prev[..., 1])
     omega = wrap_angle(np.arctan2(vel[..., 1], vel[..., 0]) - np.arctan2(prev[..., 1], prev[..., 0]))
-    steady = ((speed >= MIN_SPEED) & (prev_speed >= MIN_SPEED) & (np.abs(omega) <= MAX_TURN_RATE)
-              & (np.abs(speed - prev_speed) <= 0.1 * speed))
-    out[..., 0] = np.where(steady, omega, 0.0) / state.dt[e_idx][:, None]
+    out[..., 0] = steady_turn(omega, speed, prev_speed) / state.dt[e_idx][:, None]
     turns = state.track_turns[rows, others]  # [M, S, 2, 2]
     n_turns = state.track_n_turns[rows, others]
     unit = vel / np.maximum(speed, 1e-12)[..., None]
-    rel = turns - pos[..., None, :]
-    along = (rel * unit[..., None, :]).sum(axis=-1)  # [M, S, 2]
-    off = np.abs(rel[..., 0] * unit[..., None, 1] - rel[..., 1] * unit[..., None, 0])
-    valid = (np.arange(2) < n_turns[..., None]) & (speed >= MIN_SPEED)[..., None]
-    ahead = valid & (along > 0.0) & (off < ON_LINE)
-    dist = np.where(ahead, along, np.inf)
+    dist = np.where((speed >= MIN_SPEED)[..., None], turning_points_ahead(pos, unit, turns, n_turns), np.inf)
     first = np.argmin(dist, axis=-1)  # [M, S]
-    has = np.isfinite(np.take_along_axis(dist, first[..., None], -1)[..., 0])
+    ahead_dist = np.take_along_axis(dist, first[..., None], -1)[..., 0]
+    has = np.isfinite(ahead_dist)
     other = 1 - first
     point = np.take_along_axis(turns, first[..., None, None].repeat(2, -1), -2)[..., 0, :]
     second = np.take_along_axis(turns, other[..., None, None].repeat(2, -1), -2)[..., 0, :]
@@ -124,7 +140,7 @@ def memory_features(state: WorldState, e_idx: np.ndarray, others: np.ndarray, he
 
     out[..., 1] = has
     out[..., 2:4] = np.where(has[..., None], frame(point), 0.0)
-    out[..., 4] = np.where(has, np.take_along_axis(along, first[..., None], -1)[..., 0], 0.0)
+    out[..., 4] = np.where(has, ahead_dist, 0.0)
     out[..., 5] = has_second
     out[..., 6:8] = np.where(has_second[..., None], frame(second), 0.0)
     return out
