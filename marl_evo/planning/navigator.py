@@ -20,6 +20,9 @@ one blocks it), and a wrapped controller that takes them (the MPC's ``standing``
 are and keeps its real goal, planning around them on its own navigation field (the gap waypoint,
 planned on the walls, would lead it into local minima in front of them).
 
+Option: ``wall_guard`` shortens any step of the wrapped controller that would run the agent's disc into a
+wall of the same walls-only scan (`marl_evo.planning.wall_guard`; the spec ``wp+guard+SPEC``).
+
 Option: GA3C-CADRL sees only agents, so ``walls_as_neighbours`` adds the nearest wall points of the
 scan to its observation as standing discs (one per sector around the agent).
 
@@ -41,6 +44,7 @@ from marl_evo.controllers.base import Controller
 from marl_evo.planning.gap_planner import farthest_reachable, gap_waypoints
 from marl_evo.planning.global_planner import GlobalPlanner
 from marl_evo.planning.standing import StandingTracker
+from marl_evo.planning.wall_guard import guard_speeds
 from marl_evo.sensors.ga3c import ga3c_observation
 from marl_evo.sensors.observation import observe, to_frame
 from marl_evo.world.geometry import lidar_scan
@@ -81,6 +85,8 @@ class WaypointNavigator(Controller):
         standing: the tracker that says which agents stand still (default: `StandingTracker()`).
         sight_inflation: a plan point is in sight when a disc of this x the agent's radius runs straight
             to it on the scan (default `SIGHT_INFLATION`; `WALL_BLIND_SIGHT` for GA3C-CADRL observations).
+        wall_guard: cut the wrapped controller's speed where its step would bring the disc within a margin
+            of a wall point of the walls-only scan (`marl_evo.planning.wall_guard`); off by default.
     """
 
     observation = None
@@ -98,6 +104,7 @@ class WaypointNavigator(Controller):
         avoid_standing: bool = True,
         standing: StandingTracker | None = None,
         sight_inflation: float | None = None,
+        wall_guard: bool = False,
     ) -> None:
         if not isinstance(inner, Controller):
             raise TypeError(f"WaypointNavigator wraps a Controller, got {type(inner).__name__}")
@@ -117,6 +124,8 @@ class WaypointNavigator(Controller):
             sight_inflation = WALL_BLIND_SIGHT if blind else SIGHT_INFLATION
         self.sight_inflation = float(sight_inflation)
         self.standing = standing if standing is not None else StandingTracker()
+        self.wall_guard = bool(wall_guard)
+        self._ranges: np.ndarray | None = None
         params = inspect.signature(inner.act).parameters
         self._takes_plan = "cost_to_go" in params
         self._takes_standing = "standing" in params
@@ -255,7 +264,20 @@ class WaypointNavigator(Controller):
         if not mask.any():
             return np.zeros(state.pos.shape)
         view, inner_obs, extra = self.inner_inputs(state, mask)
-        return self.inner.act(view, mask, inner_obs, **extra)
+        actions = self.inner.act(view, mask, inner_obs, **extra)
+        return self._guarded(state, mask, actions) if self.wall_guard else actions
+
+    def _guarded(self, state: WorldState, mask: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``actions`` with the masked agents' speeds cut by the wall guard on this step's walls-only scans
+        (speed and turn first clipped to the agents' limits, as the dynamics clip them)."""
+        e_idx, n_idx = np.nonzero(mask)
+        out = np.array(actions, dtype=np.float64, copy=True)
+        speed = np.clip(out[e_idx, n_idx, 0], 0.0, state.v_max[e_idx, n_idx])
+        turn = np.clip(out[e_idx, n_idx, 1], -state.max_turn[e_idx, n_idx], state.max_turn[e_idx, n_idx])
+        out[e_idx, n_idx, 0] = guard_speeds(self._ranges, speed, turn, state.radius[e_idx, n_idx], state.dt[e_idx],
+                                            self.lidar_range)
+        out[e_idx, n_idx, 1] = turn
+        return out
 
     def inner_observation(self, state: WorldState, mask: np.ndarray) -> np.ndarray | None:
         """The wrapped controller's observations [M, D] of the agents in ``mask`` (their goals the
@@ -268,6 +290,7 @@ class WaypointNavigator(Controller):
         """(the world as the wrapped controller sees it, its observations of the masked agents or None,
         the extra keyword arguments of its ``act``) for this step."""
         waypoints, ranges = self._waypoints(state, mask)
+        self._ranges = ranges
         goal = state.goal.copy()
         goal[mask] = waypoints
         if self._takes_standing and self._standing is not None:

@@ -14,7 +14,8 @@ A spec is one of:
   waypoint planner on the lidar scan give it a waypoint, which it sees as its goal (``wp+mpc``,
   ``wp+straight``, ``wp+ga3c-cadrl:PREFIX``, ``wp+policies/NAME.pt``, ``wp+RUN_DIR``);
   ``"wp+walls+SPEC"`` also shows a GA3C-CADRL network the nearest walls as standing agents (it sees
-  no walls otherwise; other policies are unaffected).
+  no walls otherwise; other policies are unaffected); ``"wp+guard+SPEC"`` cuts any step of the wrapped
+  policy that would run into a wall of the lidar scan (the navigator's wall guard); both may be given.
 
 Every policy maps observations [M, D] (numpy, of the kind it names in ``observation``) to actions
 [M, 2] = (speed [m/s], heading change [rad]), and ``as_controller()`` turns it into a `Controller`
@@ -71,6 +72,11 @@ GA3C_PREFIX = "ga3c-cadrl:"
 NAVIGATOR_PREFIX = "wp+"
 WALLS_OPTION = "walls+"
 """After ``wp+``: the wrapped GA3C-CADRL network also sees the nearest walls as standing agents."""
+GUARD_OPTION = "guard+"
+"""After ``wp+``: the navigator's wall guard cuts any step that would run into a wall of the scan
+(`marl_evo.planning.wall_guard`)."""
+NAVIGATOR_OPTIONS = (GUARD_OPTION, WALLS_OPTION)
+"""The navigator's options, in the order a canonical spec writes them."""
 POLICY_FORMAT = "marl-evo-policy"
 """The ``format`` tag of the policy description stored in this project's checkpoints."""
 
@@ -86,7 +92,8 @@ def spec_help() -> str:
         "TensorFlow checkpoint, e.g. ga3c-cadrl:shared/ga3c_cadrl/network_01900000), or the path of a run "
         "folder or .pt checkpoint written by `marl-evo train`; any of them prefixed with 'wp+' (e.g. wp+mpc) "
         "drives to waypoints of the hierarchical navigator (global plan + gap waypoint planner); 'wp+walls+' "
-        "also shows GA3C-CADRL the nearest walls as standing agents"
+        "also shows GA3C-CADRL the nearest walls as standing agents; 'wp+guard+' cuts any step that would run "
+        "into a wall of the lidar scan"
     )
 
 
@@ -223,12 +230,14 @@ class NavigatorPolicy(RobotPolicy):
     """
 
     def __init__(
-        self, spec: str, inner: RobotPolicy, config: EnvConfig | None = None, *, walls_as_neighbours: bool = False
+        self, spec: str, inner: RobotPolicy, config: EnvConfig | None = None, *, walls_as_neighbours: bool = False,
+        wall_guard: bool = False,
     ) -> None:
         self.spec = spec
         self.inner = inner
         self.observation = None
         self.walls_as_neighbours = bool(walls_as_neighbours)
+        self.wall_guard = bool(wall_guard)
         config = config if config is not None else EnvConfig()
         self.sensors = {
             "lidar_beams": config.lidar_beams,
@@ -244,7 +253,8 @@ class NavigatorPolicy(RobotPolicy):
 
     def as_controller(self) -> Controller:
         return WaypointNavigator(
-            self.inner.as_controller(), walls_as_neighbours=self.walls_as_neighbours, **self.sensors
+            self.inner.as_controller(), walls_as_neighbours=self.walls_as_neighbours, wall_guard=self.wall_guard,
+            **self.sensors,
         )
 
     @property
@@ -254,14 +264,25 @@ class NavigatorPolicy(RobotPolicy):
 
 # ---------------------------------------------------------------------------------------------- load
 def split_navigator(spec: str) -> tuple[str, str]:
-    """(``"wp+"``, ``"wp+walls+"`` or ``""``, the wrapped spec): the navigator prefix of a spec and the rest."""
+    """(the navigator prefix of a spec with its options as given, e.g. ``"wp+"``, ``"wp+walls+"``,
+    ``"wp+guard+"``, or ``""``; the wrapped spec)."""
     spec = spec.strip()
     if not spec.startswith(NAVIGATOR_PREFIX):
         return "", spec
-    inner = spec[len(NAVIGATOR_PREFIX) :].strip()
-    if inner.startswith(WALLS_OPTION):
-        return NAVIGATOR_PREFIX + WALLS_OPTION, inner[len(WALLS_OPTION) :].strip()
-    return NAVIGATOR_PREFIX, inner
+    options, inner = _navigator_options(spec[len(NAVIGATOR_PREFIX) :])
+    return NAVIGATOR_PREFIX + "".join(options), inner
+
+
+def _navigator_options(rest: str) -> tuple[list[str], str]:
+    """(the navigator options at the start of ``rest``, in the order given; the spec after them)."""
+    options: list[str] = []
+    rest = rest.strip()
+    while True:
+        option = next((o for o in NAVIGATOR_OPTIONS if rest.startswith(o) and o not in options), None)
+        if option is None:
+            return options, rest
+        options.append(option)
+        rest = rest[len(option) :].strip()
 
 
 def behaviour_version(spec: str) -> int:
@@ -335,17 +356,15 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
         raise ValueError(f"policy spec {spec!r}: expected {spec_help()}")
     spec = spec.strip()
     if spec.startswith(NAVIGATOR_PREFIX):
-        inner = spec[len(NAVIGATOR_PREFIX) :].strip()
-        walls = inner.startswith(WALLS_OPTION)
-        if walls:
-            inner = inner[len(WALLS_OPTION) :].strip()
-        if not inner or inner.startswith((NAVIGATOR_PREFIX, WALLS_OPTION)):
+        options, inner = _navigator_options(spec[len(NAVIGATOR_PREFIX) :])
+        if not inner or inner.startswith((NAVIGATOR_PREFIX, *NAVIGATOR_OPTIONS)):
             raise ValueError(
-                f"policy spec {spec!r}: 'wp+' (or 'wp+walls+') wraps one policy, e.g. wp+mpc; expected it "
-                f"followed by {spec_help()}"
+                f"policy spec {spec!r}: 'wp+' (with the options 'guard+', 'walls+', each at most once) wraps one "
+                f"policy, e.g. wp+mpc; expected it followed by {spec_help()}"
             )
-        canonical = f"{NAVIGATOR_PREFIX}{WALLS_OPTION if walls else ''}{inner}"
-        return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config, walls_as_neighbours=walls)
+        canonical = NAVIGATOR_PREFIX + "".join(o for o in NAVIGATOR_OPTIONS if o in options) + inner
+        return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config,
+                               walls_as_neighbours=WALLS_OPTION in options, wall_guard=GUARD_OPTION in options)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
     if spec == ORACLE:

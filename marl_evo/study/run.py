@@ -30,6 +30,7 @@ from marl_evo.curriculum.scorer import score_chunk
 from marl_evo.executors import ChunkStore, fingerprint, run_chunks
 from marl_evo.oracle.store import kept_ceilings
 from marl_evo.policies import load
+from marl_evo.policies.registry import split_navigator
 from marl_evo.study.config import Method, StudyConfig, merge_tables
 from marl_evo.study.report import build_report, write_report
 from marl_evo.study.sets import EvalSet, evaluation_sets
@@ -177,10 +178,7 @@ def success_of(records_by_config: Mapping[str, Sequence[Mapping[str, Any]]]) -> 
 # ------------------------------------------------------------------------------------ the study
 def _resolve_spec(study: StudyConfig, spec: str) -> str:
     """A baseline spec with a relative path made relative to the study file (if that path exists)."""
-    prefix, rest = "", spec
-    while rest.startswith(("wp+walls+", "wp+")):
-        cut = "wp+walls+" if rest.startswith("wp+walls+") else "wp+"
-        prefix, rest = prefix + cut, rest[len(cut):]
+    prefix, rest = split_navigator(spec)
     head, sep, path = rest.partition(":") if rest.startswith("ga3c-cadrl:") else ("", "", rest)
     candidate = Path(study.source).parent / path
     if ("/" in path or path.endswith(".pt")) and not Path(path).is_absolute() and (
