@@ -21,7 +21,10 @@ are and keeps its real goal, planning around them on its own navigation field (t
 planned on the walls, would lead it into local minima in front of them).
 
 Option: ``wall_guard`` shortens any step of the wrapped controller that would run the agent's disc into a
-wall of the same walls-only scan (`marl_evo.planning.wall_guard`; the spec ``wp+guard+SPEC``).
+wall of the same walls-only scan (`marl_evo.planning.wall_guard`; the spec ``wp+guard+SPEC``), and
+``crowd_guard`` replaces an action predicted to run into another agent within 1.6 s by the nearest one
+that is not (`marl_evo.planning.crowd_guard`; ``wp+crowd+SPEC``). Both are safety layers around the
+wrapped controller, off by default; the crowd guard runs first, the wall guard has the last word.
 
 Option: GA3C-CADRL sees only agents, so ``walls_as_neighbours`` adds the nearest wall points of the
 scan to its observation as standing discs (one per sector around the agent).
@@ -42,6 +45,7 @@ import numpy as np
 
 from marl_evo.controllers.base import Controller
 from marl_evo.planning.gap_planner import farthest_reachable, gap_waypoints
+from marl_evo.planning.crowd_guard import CROWD_HORIZON, CrowdMemory, guard_crowd
 from marl_evo.planning.global_planner import GlobalPlanner
 from marl_evo.planning.standing import StandingTracker
 from marl_evo.planning.wall_guard import guard_speeds
@@ -87,6 +91,9 @@ class WaypointNavigator(Controller):
             to it on the scan (default `SIGHT_INFLATION`; `WALL_BLIND_SIGHT` for GA3C-CADRL observations).
         wall_guard: cut the wrapped controller's speed where its step would bring the disc within a margin
             of a wall point of the walls-only scan (`marl_evo.planning.wall_guard`); off by default.
+        crowd_guard: replace the wrapped controller's action where it is predicted (on the `predictive`
+            planner's memory of the crowd) to run into another agent (`marl_evo.planning.crowd_guard`);
+            off by default.
     """
 
     observation = None
@@ -105,6 +112,7 @@ class WaypointNavigator(Controller):
         standing: StandingTracker | None = None,
         sight_inflation: float | None = None,
         wall_guard: bool = False,
+        crowd_guard: bool = False,
     ) -> None:
         if not isinstance(inner, Controller):
             raise TypeError(f"WaypointNavigator wraps a Controller, got {type(inner).__name__}")
@@ -125,6 +133,8 @@ class WaypointNavigator(Controller):
         self.sight_inflation = float(sight_inflation)
         self.standing = standing if standing is not None else StandingTracker()
         self.wall_guard = bool(wall_guard)
+        self.crowd_guard = bool(crowd_guard)
+        self.crowd_memory = CrowdMemory()
         self._ranges: np.ndarray | None = None
         params = inspect.signature(inner.act).parameters
         self._takes_plan = "cost_to_go" in params
@@ -148,6 +158,7 @@ class WaypointNavigator(Controller):
         self.inner.load_episodes(state, envs, scenarios)
 
     def _clear(self, state: WorldState, envs: np.ndarray) -> None:
+        self.crowd_memory.reset(state, envs)
         self.planner.reset(envs)
         self.standing.reset(envs)
         if self.waypoints is not None and self.waypoints.shape[:2] == state.pos.shape[:2]:
@@ -156,7 +167,7 @@ class WaypointNavigator(Controller):
 
     def state_dict(self) -> dict[str, Any]:
         """The plans, the standing tracker and the last waypoints as plain data (exact resume; the wrapped
-        controller's own state is not included)."""
+        controller's own state and the crowd guard's memory, which only evaluation uses, are not included)."""
         none = np.zeros((0, 0, 2))
         return {
             "planner": self.planner.state_dict(),
@@ -265,7 +276,7 @@ class WaypointNavigator(Controller):
             return np.zeros(state.pos.shape)
         view, inner_obs, extra = self.inner_inputs(state, mask)
         actions = self.inner.act(view, mask, inner_obs, **extra)
-        return self._guarded(state, mask, actions) if self.wall_guard else actions
+        return self._guarded(state, mask, actions) if self.wall_guard or self.crowd_guard else actions
 
     def _guarded(self, state: WorldState, mask: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``actions`` with the masked agents' speeds cut by the wall guard on this step's walls-only scans
@@ -274,8 +285,13 @@ class WaypointNavigator(Controller):
         out = np.array(actions, dtype=np.float64, copy=True)
         speed = np.clip(out[e_idx, n_idx, 0], 0.0, state.v_max[e_idx, n_idx])
         turn = np.clip(out[e_idx, n_idx, 1], -state.max_turn[e_idx, n_idx], state.max_turn[e_idx, n_idx])
-        out[e_idx, n_idx, 0] = guard_speeds(self._ranges, speed, turn, state.radius[e_idx, n_idx], state.dt[e_idx],
-                                            self.lidar_range)
+        if self.crowd_guard:
+            pred = self.crowd_memory.predict(state, e_idx, n_idx, CROWD_HORIZON)
+            speed, turn = guard_crowd(state, e_idx, n_idx, speed, turn, pred=pred)
+        if self.wall_guard:
+            speed = guard_speeds(self._ranges, speed, turn, state.radius[e_idx, n_idx], state.dt[e_idx],
+                                 self.lidar_range)
+        out[e_idx, n_idx, 0] = speed
         out[e_idx, n_idx, 1] = turn
         return out
 

@@ -15,7 +15,8 @@ A spec is one of:
   ``wp+straight``, ``wp+ga3c-cadrl:PREFIX``, ``wp+policies/NAME.pt``, ``wp+RUN_DIR``);
   ``"wp+walls+SPEC"`` also shows a GA3C-CADRL network the nearest walls as standing agents (it sees
   no walls otherwise; other policies are unaffected); ``"wp+guard+SPEC"`` cuts any step of the wrapped
-  policy that would run into a wall of the lidar scan (the navigator's wall guard); both may be given.
+  policy that would run into a wall of the lidar scan (the navigator's wall guard), ``"wp+crowd+SPEC"``
+  replaces an action predicted to run into another agent (the crowd guard); any of them may be given.
 
 Every policy maps observations [M, D] (numpy, of the kind it names in ``observation``) to actions
 [M, 2] = (speed [m/s], heading change [rad]), and ``as_controller()`` turns it into a `Controller`
@@ -75,7 +76,10 @@ WALLS_OPTION = "walls+"
 GUARD_OPTION = "guard+"
 """After ``wp+``: the navigator's wall guard cuts any step that would run into a wall of the scan
 (`marl_evo.planning.wall_guard`)."""
-NAVIGATOR_OPTIONS = (GUARD_OPTION, WALLS_OPTION)
+CROWD_OPTION = "crowd+"
+"""After ``wp+``: the navigator's crowd guard replaces an action predicted to run into another agent
+(`marl_evo.planning.crowd_guard`)."""
+NAVIGATOR_OPTIONS = (GUARD_OPTION, CROWD_OPTION, WALLS_OPTION)
 """The navigator's options, in the order a canonical spec writes them."""
 POLICY_FORMAT = "marl-evo-policy"
 """The ``format`` tag of the policy description stored in this project's checkpoints."""
@@ -93,7 +97,7 @@ def spec_help() -> str:
         "folder or .pt checkpoint written by `marl-evo train`; any of them prefixed with 'wp+' (e.g. wp+mpc) "
         "drives to waypoints of the hierarchical navigator (global plan + gap waypoint planner); 'wp+walls+' "
         "also shows GA3C-CADRL the nearest walls as standing agents; 'wp+guard+' cuts any step that would run "
-        "into a wall of the lidar scan"
+        "into a wall of the lidar scan; 'wp+crowd+' replaces an action predicted to run into another agent"
     )
 
 
@@ -231,13 +235,14 @@ class NavigatorPolicy(RobotPolicy):
 
     def __init__(
         self, spec: str, inner: RobotPolicy, config: EnvConfig | None = None, *, walls_as_neighbours: bool = False,
-        wall_guard: bool = False,
+        wall_guard: bool = False, crowd_guard: bool = False,
     ) -> None:
         self.spec = spec
         self.inner = inner
         self.observation = None
         self.walls_as_neighbours = bool(walls_as_neighbours)
         self.wall_guard = bool(wall_guard)
+        self.crowd_guard = bool(crowd_guard)
         config = config if config is not None else EnvConfig()
         self.sensors = {
             "lidar_beams": config.lidar_beams,
@@ -254,7 +259,7 @@ class NavigatorPolicy(RobotPolicy):
     def as_controller(self) -> Controller:
         return WaypointNavigator(
             self.inner.as_controller(), walls_as_neighbours=self.walls_as_neighbours, wall_guard=self.wall_guard,
-            **self.sensors,
+            crowd_guard=self.crowd_guard, **self.sensors,
         )
 
     @property
@@ -364,7 +369,8 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
             )
         canonical = NAVIGATOR_PREFIX + "".join(o for o in NAVIGATOR_OPTIONS if o in options) + inner
         return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config,
-                               walls_as_neighbours=WALLS_OPTION in options, wall_guard=GUARD_OPTION in options)
+                               walls_as_neighbours=WALLS_OPTION in options, wall_guard=GUARD_OPTION in options,
+                               crowd_guard=CROWD_OPTION in options)
     if spec.startswith(GA3C_PREFIX):
         return _load_ga3c(spec)
     if spec == ORACLE:

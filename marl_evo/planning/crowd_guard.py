@@ -1,0 +1,121 @@
+"""A crowd guard: replace an action that is predicted to run into another agent by the nearest one that is not.
+
+The sampling MPC's model of the crowd (every other agent at its last velocity) and of the robot (an
+action held as a constant arc): the wrapped controller's action is rolled out for ``horizon`` steps;
+if the disc stays ``margin`` clear of every other agent's predicted disc and of the walls, the action
+passes unchanged. Otherwise every action of a grid (the MPC's speeds x turns) and the proposal itself
+are rolled out the same way, and the one whose first predicted contact comes latest wins (no contact
+within the horizon is latest of all), ties going to the action nearest the proposal (speed and turn
+each as a fraction of the agent's limit). It sees what the MPC sees: positions and last velocities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_evo.planning.predictive import predict
+from marl_evo.sensors.tracking import remember
+from marl_evo.world.geometry import segment_distance
+from marl_evo.world.state import WorldState
+
+__all__ = ["CROWD_HORIZON", "CROWD_MARGIN", "guard_crowd"]
+
+CROWD_HORIZON = 3
+"""Steps an action is rolled out for."""
+CROWD_MARGIN = 0.05
+"""Clearance [m] kept from the other agents' predicted discs."""
+SPEEDS = (0.0, 0.25, 0.5, 0.75, 1.0)
+TURNS = 7
+
+
+def _first_contact(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: np.ndarray, turn: np.ndarray,
+                   horizon: int, margin: float, pred: np.ndarray | None = None) -> np.ndarray:
+    """[M, A] the first step (1..horizon) at which each held action (speed, turn) [M, A] brings the disc
+    within ``margin`` of another agent's predicted disc or touches a wall; horizon + 1 where none.
+    ``pred`` [M, H, N, 2]: the other agents' predicted centres (None: at their last velocities)."""
+    m, a = speed.shape
+    dt = state.dt[e_idx][:, None, None]
+    t = np.arange(1, horizon + 1, dtype=np.float64)[None, None, :]
+    heading = state.heading[e_idx, n_idx][:, None, None] + turn[..., None] * t  # [M, A, H]
+    step = speed[..., None] * dt
+    pos = state.pos[e_idx, n_idx]
+    px = pos[:, 0, None, None] + np.cumsum(step * np.cos(heading), axis=2)
+    py = pos[:, 1, None, None] + np.cumsum(step * np.sin(heading), axis=2)
+    if pred is None:
+        others_vel = np.where(state.finished[e_idx][..., None], 0.0, state.vel[e_idx])  # [M, N, 2]
+        later = t[0, 0][None, :, None, None] * dt[..., None]  # [M, H, 1, 1]
+        pred = state.pos[e_idx][:, None] + others_vel[:, None] * later  # [M, H, N, 2]
+    gap = np.hypot(px[..., None] - pred[:, None, :, :, 0], py[..., None] - pred[:, None, :, :, 1])  # [M, A, H, N]
+    clear = gap - state.radius[e_idx][:, None, None, :] - state.radius[e_idx, n_idx][:, None, None, None]
+    other = state.present[e_idx].copy()
+    other[np.arange(m), n_idx] = False
+    hit = ((clear < margin) & other[:, None, None, :]).any(axis=3)  # [M, A, H]
+    points = np.stack([px, py], axis=-1).reshape(m, a * horizon, 2)
+    wall, _ = segment_distance(points, state.walls[e_idx], state.n_walls[e_idx])
+    hit |= wall.reshape(m, a, horizon) < state.radius[e_idx, n_idx][:, None, None]
+    return np.where(hit.any(axis=2), hit.argmax(axis=2) + 1, horizon + 1)
+
+
+def guard_crowd(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: np.ndarray, turn: np.ndarray,
+                horizon: int = CROWD_HORIZON, margin: float = CROWD_MARGIN,
+                pred: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The guarded (speed, turn) [M] of agents (e_idx, n_idx) given their proposed ones (within limits);
+    ``pred`` as `_first_contact`'s."""
+    v_max = state.v_max[e_idx, n_idx]
+    max_turn = state.max_turn[e_idx, n_idx]
+    sf, tf = np.meshgrid(np.asarray(SPEEDS), np.linspace(-1.0, 1.0, TURNS), indexing="ij")
+    grid_v = v_max[:, None] * sf.ravel()[None, :]
+    grid_t = max_turn[:, None] * tf.ravel()[None, :]
+    cand_v = np.concatenate([speed[:, None], grid_v], axis=1)  # the proposal first
+    cand_t = np.concatenate([turn[:, None], grid_t], axis=1)
+    first = _first_contact(state, e_idx, n_idx, cand_v, cand_t, horizon, margin, pred)
+    near = np.hypot((cand_v - speed[:, None]) / np.maximum(v_max[:, None], 1e-9),
+                    (cand_t - turn[:, None]) / np.maximum(max_turn[:, None], 1e-9))
+    score = first * 10.0 - near  # latest contact first; among equals the nearest (near < 10 always)
+    best = np.where(first[:, 0] > horizon, 0, np.argmax(score, axis=1))
+    rows = np.arange(len(e_idx))
+    return cand_v[rows, best], cand_t[rows, best]
+
+
+class CrowdMemory:
+    """The `predictive` planner's memory of the crowd (`marl_evo.sensors.tracking.remember`, with where each
+    agent started as a turning point), kept for the crowd guard, and its predictions
+    (`marl_evo.planning.predictive.predict`)."""
+
+    def __init__(self) -> None:
+        self._m: dict[str, np.ndarray] | None = None
+
+    def _fit(self, state: WorldState) -> dict[str, np.ndarray]:
+        e, n = state.pos.shape[:2]
+        if self._m is None or self._m["vel"].shape[:2] != (e, n):
+            self._m = {"vel": np.zeros((e, n, 2)), "prev": np.zeros((e, n, 2)), "turns": np.zeros((e, n, 2, 2)),
+                       "n_turns": np.zeros((e, n), np.int64), "seen": np.zeros((e, n), bool),
+                       "step": np.full(e, -1, np.int64)}
+        return self._m
+
+    def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        m = self._fit(state)
+        for key in ("vel", "prev", "turns", "n_turns", "seen"):
+            m[key][envs] = 0
+        m["step"][envs] = -1
+
+    def predict(self, state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, horizon: int) -> np.ndarray:
+        """[M, H, N, 2] every other agent's predicted centres 1..horizon steps ahead (the memory advanced
+        once per step of each environment; an agent never predicts itself: its rows are far away)."""
+        m = self._fit(state)
+        out = np.full((len(e_idx), horizon, state.num_agents, 2), 1e6)
+        for k, (e, me) in enumerate(zip(e_idx.tolist(), n_idx.tolist())):
+            near = state.present[e].copy()
+            near[me] = False
+            if m["step"][e] != state.step_count[e]:
+                m["step"][e] = state.step_count[e]
+                remember(state.pos[e], state.vel[e], near, float(state.dt[e]), m["vel"][e], m["prev"][e],
+                         m["turns"][e], m["n_turns"][e], m["seen"][e])
+                if state.step_count[e] == 0:
+                    m["turns"][e, near, 0] = state.pos[e, near]
+                    m["n_turns"][e, near] = 1
+            idx = np.flatnonzero(near)
+            ahead = predict(state.pos[e, idx], m["vel"][e, idx], m["prev"][e, idx], m["turns"][e, idx],
+                            m["n_turns"][e, idx], float(state.dt[e]), horizon)
+            out[k, :, idx] = ahead[1:].transpose(1, 0, 2)
+        return out
