@@ -20,8 +20,9 @@ from marl_evo.world.state import WorldState
 
 __all__ = ["CROWD_HORIZON", "CROWD_MARGIN", "guard_crowd"]
 
-CROWD_HORIZON = 3
-"""Steps an action is rolled out for."""
+CROWD_HORIZON = 8
+"""Steps an action is rolled out for (1.6 s at the paper's 0.2 s step). Chosen on the validation set of
+`docs/learning.md` with `wp+guard+crowd+policies/ppo_rooms.pt` among 5, 6, 8, 10 (`docs/navigation.md`)."""
 CROWD_MARGIN = 0.05
 """Clearance [m] kept from the other agents' predicted discs."""
 SPEEDS = (0.0, 0.25, 0.5, 0.75, 1.0)
