@@ -114,6 +114,8 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
     nav_episodes, nav_configs = (16, 1) if quick else (64, 3)
     nav, _ = episodes_per_second("wp+straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
     plain, _ = episodes_per_second("straight", nav_episodes, nav_configs, num_envs=16, end_on_collision=False)
+    guarded, _ = episodes_per_second("wp+guard+crowd+straight", nav_episodes, nav_configs, num_envs=16,
+                                     end_on_collision=False)
     plan_s, plan_m = replan_seconds(3 if quick else 9)
     return [
         (f"{name} evaluation, training ranges, episodes end at first collision (1 process)", eps, "episodes/s"),
@@ -128,6 +130,8 @@ def rows(quick: bool = False) -> list[tuple[str, float, str]]:
          "16 envs (1 process)", nav, "episodes/s"),
         ("straight alone on the same episodes", plain, "episodes/s"),
         ("navigator's cost: straight / wp+straight episodes/s", plain / nav, "x"),
+        ("the same with the wall and crowd guards, wp+guard+crowd+straight, same episodes", guarded, "episodes/s"),
+        ("the guards' cost: wp+straight / wp+guard+crowd+straight episodes/s", nav / guarded, "x"),
         (f"global plan across a 9-room map ({plan_m:.0f} m, from a new start: grid search, string pulling, "
          "tightening)", 1000.0 * plan_s, "ms"),
     ]
