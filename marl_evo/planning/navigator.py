@@ -134,7 +134,7 @@ class WaypointNavigator(Controller):
         self.standing = standing if standing is not None else StandingTracker()
         self.wall_guard = bool(wall_guard)
         self.crowd_guard = bool(crowd_guard)
-        self.crowd_memory = CrowdMemory()
+        self.crowd_memory = CrowdMemory() if self.crowd_guard else None
         self._ranges: np.ndarray | None = None
         params = inspect.signature(inner.act).parameters
         self._takes_plan = "cost_to_go" in params
@@ -158,7 +158,8 @@ class WaypointNavigator(Controller):
         self.inner.load_episodes(state, envs, scenarios)
 
     def _clear(self, state: WorldState, envs: np.ndarray) -> None:
-        self.crowd_memory.reset(state, envs)
+        if self.crowd_memory is not None:
+            self.crowd_memory.reset(state, envs)
         self.planner.reset(envs)
         self.standing.reset(envs)
         if self.waypoints is not None and self.waypoints.shape[:2] == state.pos.shape[:2]:
