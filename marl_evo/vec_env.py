@@ -79,6 +79,8 @@ FIRST_COLLISION_TERMS = ("first_goal", "first_wall", "first_pedestrian")
 SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
 GOAL_KINDS = ("goal", "waypoint")
+GUARD_KINDS = ("wall", "crowd")
+"""The navigator's guards a training batch can act through (``guards``), in the order they are written."""
 """What the learning agents' observations hold as their goal: the goal itself, or the hierarchical
 navigator's waypoint (as ``wp+SPEC`` shows a policy at evaluation)."""
 
@@ -145,6 +147,9 @@ class CrowdVecEnv(VecEnv):
             pedestrian number).
         goal: "goal" (the default) or "waypoint": the learning agents' observations hold the
             hierarchical navigator's waypoint as their goal (module docstring).
+        guards: with ``goal = "waypoint"``, the navigator's guards that act on the learners' actions
+            before every step, as ``wp+guard+`` ("wall") and ``wp+crowd+`` ("crowd") do at evaluation
+            (`marl_evo.planning.navigator`): the policy learns inside the guards it is tested with.
     """
 
     def __init__(
@@ -161,9 +166,16 @@ class CrowdVecEnv(VecEnv):
         prefetch: bool = False,
         slots: Any = None,
         goal: str = "goal",
+        guards: Sequence[str] = (),
     ) -> None:
         if goal not in GOAL_KINDS:
             raise ValueError(f"goal = {goal!r}: expected one of {GOAL_KINDS}")
+        guards = tuple(guards)
+        if any(g not in GUARD_KINDS for g in guards) or len(set(guards)) != len(guards):
+            raise ValueError(f"guards = {list(guards)}: expected distinct names among {list(GUARD_KINDS)}")
+        if guards and goal != "waypoint":
+            raise ValueError(f"guards = {list(guards)} need goal = 'waypoint' (the navigator's guards)")
+        self.guards = tuple(g for g in GUARD_KINDS if g in guards)
         if observation not in OBSERVATION_KINDS:
             raise ValueError(f"observation = {observation!r}: expected one of {OBSERVATION_KINDS}")
         if actions not in ACTION_KINDS:
@@ -215,6 +227,8 @@ class CrowdVecEnv(VecEnv):
         """The `WaypointNavigator` whose waypoints the observations hold (None with ``goal = "goal"``)."""
         if self.navigator is not None:  # only then: the settings of default runs stay as they were
             self.cfg["goal"] = goal
+        if self.guards:
+            self.cfg["guards"] = list(self.guards)
         self._env_index = np.repeat(np.arange(e), self.agents_per_env)
         self._agent_index = np.tile(np.arange(self.agents_per_env), e)
         self._seed_rng = np.random.default_rng(self.seed)
@@ -268,6 +282,7 @@ class CrowdVecEnv(VecEnv):
         return WaypointNavigator(
             PolicyController(learner_acts, self.observation), lidar_beams=self.sim.lidar_beams,
             lidar_range=self.sim.lidar_range, max_neighbours=self.sim.max_neighbours,
+            wall_guard="wall" in self.guards, crowd_guard="crowd" in self.guards,
         )
 
     def _observe(self) -> TensorDict:
@@ -338,6 +353,8 @@ class CrowdVecEnv(VecEnv):
         e_idx, i_idx = self._env_index, self._agent_index
         full = np.zeros((self.sim.num_envs, self.sim.num_agents, 2))
         full[e_idx, i_idx] = decode_actions(a, self.actions, s.v_max[e_idx, i_idx], s.max_turn[e_idx, i_idx])
+        if self.guards:  # on the scans and state the last observation was built from
+            full = self.navigator.guarded(s, self._learner_mask(), full)
         result = self.sim.step(full)
         score = result.score
         reward = score.reward[e_idx, i_idx]

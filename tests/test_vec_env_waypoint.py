@@ -198,3 +198,37 @@ def test_waypoint_state_layout_is_checked():
         env.set_state(bad)
     with pytest.raises(ValueError, match="observation has shape"):
         env.set_state(dict(state, observation=np.zeros((2, env.num_obs), np.float32)))
+
+
+def test_guards_need_the_waypoint_goal_and_known_names():
+    with pytest.raises(ValueError, match="need goal = 'waypoint'"):
+        CrowdVecEnv(ROOMS, 1, seed=0, map_pool=1, guards=("wall",))
+    with pytest.raises(ValueError, match="distinct names"):
+        CrowdVecEnv(ROOMS, 1, seed=0, map_pool=1, goal="waypoint", guards=("walls",))
+    env = CrowdVecEnv(ROOMS, 1, seed=0, map_pool=1, goal="waypoint", guards=("crowd", "wall"))
+    assert env.guards == ("wall", "crowd") and env.navigator.wall_guard and env.navigator.crowd_guard
+
+
+def test_guarded_training_steps_touch_no_wall_and_resume_exactly():
+    """With the wall and crowd guards the learner's random actions never bring the robot into a wall, and
+    the guards' memory is part of the state: a restored environment continues exactly."""
+    from marl_evo.training.state import from_plain, to_plain
+
+    def make():
+        return CrowdVecEnv(ROOMS.replace(time_limit=3.0), 3, seed=8, map_pool=2, goal="waypoint",
+                           guards=("wall", "crowd"))
+
+    env = make()
+    gen = torch.Generator().manual_seed(5)
+    actions = [torch.rand(3, 2, generator=gen) * 2 - 1 for _ in range(40)]
+    for a in actions[:17]:
+        env.step(a)
+        assert not env.sim.state.wall_contact[:, 0].any()
+    saved = to_plain(env.get_state())
+    assert saved["navigator"]["crowd"]  # the guard's memory travels with the state
+    first = [env.step(a) for a in actions[17:]]
+    env2 = make()
+    env2.set_state(from_plain(saved))
+    second = [env2.step(a) for a in actions[17:]]
+    for (o1, r1, d1, _), (o2, r2, d2, _) in zip(first, second):
+        assert torch.equal(o1["policy"], o2["policy"]) and torch.equal(r1, r2) and torch.equal(d1, d2)

@@ -94,6 +94,19 @@ class CrowdMemory:
                        "step": np.full(e, -1, np.int64)}
         return self._m
 
+    KEYS = ("vel", "prev", "turns", "n_turns", "seen", "step")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The memory as plain arrays (exact resume); empty before the first step."""
+        return {} if self._m is None else {k: self._m[k].copy() for k in self.KEYS}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore `state_dict`; a ValueError names what does not fit."""
+        if not isinstance(state, dict) or (state and set(state) != set(self.KEYS)):
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"crowd guard memory has keys {got}; expected {sorted(self.KEYS)}")
+        self._m = {k: np.array(state[k]) for k in self.KEYS} if state else None
+
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
         m = self._fit(state)
         for key in ("vel", "prev", "turns", "n_turns", "seen"):

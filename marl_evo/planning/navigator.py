@@ -168,18 +168,21 @@ class WaypointNavigator(Controller):
 
     def state_dict(self) -> dict[str, Any]:
         """The plans, the standing tracker and the last waypoints as plain data (exact resume; the wrapped
-        controller's own state and the crowd guard's memory, which only evaluation uses, are not included)."""
+        controller's own state is not included; the crowd guard's memory is, where the guard is on)."""
         none = np.zeros((0, 0, 2))
-        return {
+        out = {
             "planner": self.planner.state_dict(),
             "standing": self.standing.state_dict(),
             "waypoints": none if self.waypoints is None else self.waypoints.copy(),
             "plan_goals": none if self.plan_goals is None else self.plan_goals.copy(),
         }
+        if self.crowd_memory is not None:
+            out["crowd"] = self.crowd_memory.state_dict()
+        return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore `state_dict`; a ValueError names what does not fit."""
-        keys = {"planner", "standing", "waypoints", "plan_goals"}
+        keys = {"planner", "standing", "waypoints", "plan_goals"} | ({"crowd"} if self.crowd_memory is not None else set())
         if not isinstance(state, dict) or set(state) != keys:
             got = sorted(state) if isinstance(state, dict) else type(state).__name__
             raise ValueError(f"navigator state has keys {got}; expected {sorted(keys)}")
@@ -189,6 +192,8 @@ class WaypointNavigator(Controller):
                              "must both be [E, N, 2]")
         self.planner.load_state_dict(state["planner"])
         self.standing.load_state_dict(state["standing"])
+        if self.crowd_memory is not None:
+            self.crowd_memory.load_state_dict(state["crowd"])
         self.waypoints = None if waypoints.size == 0 else waypoints.copy()
         self.plan_goals = None if plan_goals.size == 0 else plan_goals.copy()
 
@@ -211,11 +216,7 @@ class WaypointNavigator(Controller):
         plan_goals = self.planner.update(state, mask, standing)
         pos = state.pos[e_idx, n_idx]
         heading = state.heading[e_idx, n_idx]
-        no_discs = np.zeros(state.present.shape, bool)
-        ranges = lidar_scan(
-            state.pos, state.heading, mask, state.walls, state.n_walls, state.pos, state.radius, no_discs,
-            self.lidar_beams, self.lidar_range,
-        )[e_idx, n_idx]
+        ranges = self._walls_scan(state, mask)
         radius = state.radius[e_idx, n_idx]
         local, seen = self._in_sight(e_idx, n_idx, pos, heading, ranges, radius, to_frame(plan_goals - pos, heading))
         wp_local = local.copy()
@@ -225,6 +226,15 @@ class WaypointNavigator(Controller):
         waypoints = pos + to_frame(wp_local, -heading)
         self._remember(state, mask, waypoints, plan_goals)
         return waypoints, ranges
+
+    def _walls_scan(self, state: WorldState, mask: np.ndarray) -> np.ndarray:
+        """The walls-only scans [M, B] of the masked agents (other agents left out)."""
+        e_idx, n_idx = np.nonzero(mask)
+        no_discs = np.zeros(state.present.shape, bool)
+        return lidar_scan(
+            state.pos, state.heading, mask, state.walls, state.n_walls, state.pos, state.radius, no_discs,
+            self.lidar_beams, self.lidar_range,
+        )[e_idx, n_idx]
 
     def _ga3c_with_walls(self, view: WorldState, mask: np.ndarray, ranges: np.ndarray) -> np.ndarray:
         """GA3C-CADRL observations [M, 138] in which the walls of the scans ``ranges`` [M, B] also appear,
@@ -277,11 +287,13 @@ class WaypointNavigator(Controller):
             return np.zeros(state.pos.shape)
         view, inner_obs, extra = self.inner_inputs(state, mask)
         actions = self.inner.act(view, mask, inner_obs, **extra)
-        return self._guarded(state, mask, actions) if self.wall_guard or self.crowd_guard else actions
+        return self.guarded(state, mask, actions) if self.wall_guard or self.crowd_guard else actions
 
-    def _guarded(self, state: WorldState, mask: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """``actions`` with the masked agents' speeds cut by the wall guard on this step's walls-only scans
-        (speed and turn first clipped to the agents' limits, as the dynamics clip them)."""
+    def guarded(self, state: WorldState, mask: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``actions`` [E, N, 2] with the masked agents' actions through the crowd guard and their speeds cut
+        by the wall guard on the walls-only scans of this step's `inner_inputs` (speed and turn first
+        clipped to the agents' limits, as the dynamics clip them); call it after `inner_inputs` (or
+        `inner_observation`) on the same state."""
         e_idx, n_idx = np.nonzero(mask)
         out = np.array(actions, dtype=np.float64, copy=True)
         speed = np.clip(out[e_idx, n_idx, 0], 0.0, state.v_max[e_idx, n_idx])
@@ -290,7 +302,10 @@ class WaypointNavigator(Controller):
             pred = self.crowd_memory.predict(state, e_idx, n_idx, CROWD_HORIZON)
             speed, turn = guard_crowd(state, e_idx, n_idx, speed, turn, pred=pred)
         if self.wall_guard:
-            speed = guard_speeds(self._ranges, speed, turn, state.radius[e_idx, n_idx], state.dt[e_idx],
+            ranges = self._ranges if self._ranges is not None and len(self._ranges) == len(e_idx) else None
+            if ranges is None:  # e.g. restored from a state: the scan is the same function of the state
+                ranges = self._walls_scan(state, mask)
+            speed = guard_speeds(ranges, speed, turn, state.radius[e_idx, n_idx], state.dt[e_idx],
                                  self.lidar_range)
         out[e_idx, n_idx, 0] = speed
         out[e_idx, n_idx, 1] = turn

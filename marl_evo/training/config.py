@@ -24,7 +24,7 @@ from marl_evo.policies.registry import load as load_policy
 from marl_evo.sensors.observation import FULL_KINDS, OBSERVATION_KINDS
 from marl_evo.training.curriculum import curriculum_config
 from marl_evo.training.imitation import resolve_teacher
-from marl_evo.vec_env import GOAL_KINDS
+from marl_evo.vec_env import GOAL_KINDS, GUARD_KINDS
 
 __all__ = [
     "EVALUATION_KEYS",
@@ -52,6 +52,9 @@ TOP_LEVEL = {
     "learn_pedestrians": "true or false",
     "goal": f"one of {list(GOAL_KINDS)}: what the observations hold as the goal (waypoint: the hierarchical "
             "navigator's, as wp+ shows it at evaluation; evaluate such a policy as wp+RUN_DIR)",
+    "guards": f"a list of the navigator's guards among {list(GUARD_KINDS)} that act on the learner's actions in "
+              "training, as wp+guard+ and wp+crowd+ do at evaluation (needs goal = 'waypoint'; evaluate such a "
+              "policy as wp+guard+crowd+RUN_DIR)",
     "map_pool": "maps cached per config (a positive integer, or 0 for a new map every episode)",
     "threads": "torch and numba threads (a positive integer)",
     "prefetch": "true or false: draw upcoming scenarios in a worker process",
@@ -198,6 +201,14 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
         out["goal"] = data["goal"]
         if out["goal"] not in GOAL_KINDS:
             _fail(source, f"goal = {out['goal']!r}: expected one of {list(GOAL_KINDS)}")
+    if "guards" in data:  # only when given: configs without it resolve (and resume) as before
+        guards = data["guards"]
+        if (not isinstance(guards, list) or any(g not in GUARD_KINDS for g in guards)
+                or len(set(guards)) != len(guards)):
+            _fail(source, f"guards = {guards!r}: expected a list of distinct names among {list(GUARD_KINDS)}")
+        if guards and out.get("goal", "goal") != "waypoint":
+            _fail(source, f"guards = {guards!r} need goal = 'waypoint' (they are the navigator's)")
+        out["guards"] = [g for g in GUARD_KINDS if g in guards]
     out["map_pool"] = check_int(source, "map_pool", data.get("map_pool", 64), 0)
     out["threads"] = check_int(source, "threads", data.get("threads", 1), 1)
     out["prefetch"] = data.get("prefetch", True)

@@ -23,7 +23,9 @@ def final_evaluation(run_dir: Path, config: Mapping[str, Any], stream: Any, quie
     ev = config["evaluation"]
     env_config = EnvConfig.from_dict(config["env"])
     # a policy trained on the navigator's waypoints is evaluated inside the navigator, as it trained
+    # (and inside the guards it trained with)
     prefix = "wp+" if config.get("goal", "goal") == "waypoint" else ""
+    prefix += "".join({"wall": "guard+", "crowd": "crowd+"}[g] for g in config.get("guards", ()))
     policy = load_policy(prefix + str(run_dir / "policy.pt"), env_config)
     t0 = time.perf_counter()
     report = evaluate(

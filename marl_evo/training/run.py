@@ -61,6 +61,7 @@ def build_env(config: Mapping[str, Any], curriculum: Any = None):
         prefetch=config.get("prefetch", False),
         slots=None if curriculum is None else CurriculumSlots(curriculum),
         goal=config.get("goal", "goal"),
+        guards=tuple(config.get("guards", ())),
     )
 
 

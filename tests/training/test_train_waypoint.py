@@ -62,3 +62,15 @@ def test_a_waypoint_policy_on_its_own_warns(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load(str(plain))
+
+
+def test_guards_key_is_checked_and_the_run_is_evaluated_inside_its_guards(tmp_path):
+    with pytest.raises(ValueError, match=r"guards = \['wall'\] need goal = 'waypoint'"):
+        resolve_training_config(tiny(guards=["wall"]), tmp_path, "tiny.toml")
+    with pytest.raises(ValueError, match="distinct names among"):
+        resolve_training_config(tiny(goal="waypoint", guards=["wall", "wall"]), tmp_path, "tiny.toml")
+    assert "guards" not in resolve_training_config(tiny(goal="waypoint"), tmp_path)
+    resolved = resolve_training_config(tiny(goal="waypoint", guards=["crowd", "wall"]), tmp_path)
+    assert resolved["guards"] == ["wall", "crowd"]
+    run = train(tiny(iterations=1, goal="waypoint", guards=["wall", "crowd"]), tmp_path, name="g", quiet=True)
+    assert json.loads((run / "evaluation.json").read_text())["policy"].startswith("wp+guard+crowd+")
