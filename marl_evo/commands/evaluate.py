@@ -122,7 +122,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "depend on --num-envs). Collisions are counted as events and do not end an episode (--episode-end "
         "collision ends them). A policy is a controller name (straight, mpc, predictive, oracle, ...), "
         "ga3c-cadrl:PATH_PREFIX, or a run folder / .pt checkpoint of `marl-evo train`; wp+SPEC drives any "
-        "of them to the waypoints of the hierarchical navigator (e.g. wp+mpc, wp+policies/ppo_rooms.pt).",
+        "of them to the waypoints of the hierarchical navigator (e.g. wp+mpc, wp+policies/ppo_rooms.pt); "
+        "wp+guard+ and wp+crowd+ add its wall guard (no step into a wall of the lidar scan) and crowd guard "
+        "(an action predicted to run into another agent is replaced), e.g. wp+guard+crowd+policies/ppo_rooms.pt.",
     )
     p.add_argument("--policy", required=True,
                    help="the robot's policy spec, e.g. mpc, wp+mpc, wp+policies/ppo_rooms.pt, ga3c-cadrl:PREFIX")

@@ -364,8 +364,8 @@ def _load(spec: str, config: EnvConfig | None = None, *, in_navigator: bool = Fa
         options, inner = _navigator_options(spec[len(NAVIGATOR_PREFIX) :])
         if not inner or inner.startswith((NAVIGATOR_PREFIX, *NAVIGATOR_OPTIONS)):
             raise ValueError(
-                f"policy spec {spec!r}: 'wp+' (with the options 'guard+', 'walls+', each at most once) wraps one "
-                f"policy, e.g. wp+mpc; expected it followed by {spec_help()}"
+                f"policy spec {spec!r}: 'wp+' (with the options {', '.join(repr(o) for o in NAVIGATOR_OPTIONS)}, each at "
+                f"most once) wraps one policy, e.g. wp+mpc; expected it followed by {spec_help()}"
             )
         canonical = NAVIGATOR_PREFIX + "".join(o for o in NAVIGATOR_OPTIONS if o in options) + inner
         return NavigatorPolicy(canonical, _load(inner, config, in_navigator=True), config,
