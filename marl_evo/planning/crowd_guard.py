@@ -1,20 +1,20 @@
 """A crowd guard: replace an action that is predicted to run into another agent by the nearest one that is not.
 
-The sampling MPC's model of the crowd (every other agent at its last velocity) and of the robot (an
-action held as a constant arc): the wrapped controller's action is rolled out for ``horizon`` steps;
-if the disc stays ``margin`` clear of every other agent's predicted disc and of the walls, the action
+The robot's action is held as a constant arc (the sampling MPC's model) and rolled out for ``horizon``
+steps against the other agents as predicted: by the `predictive` planner's memory of the crowd
+(`marl_evo.planning.predictive.CrowdMemory`, what the navigator hands in), or else at their last
+velocities. If the disc stays ``margin`` clear of every predicted disc and of the walls, the action
 passes unchanged. Otherwise every action of a grid (the MPC's speeds x turns) and the proposal itself
 are rolled out the same way, and the one whose first predicted contact comes latest wins (no contact
 within the horizon is latest of all), ties going to the action nearest the proposal (speed and turn
-each as a fraction of the agent's limit). It sees what the MPC sees: positions and last velocities.
+each as a fraction of the agent's limit). It sees what the MPC and the planner see: positions and last
+velocities, and the memory built from them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from marl_evo.planning.predictive import predict
-from marl_evo.sensors.tracking import remember
 from marl_evo.world.geometry import segment_distance
 from marl_evo.world.state import WorldState
 
@@ -77,59 +77,3 @@ def guard_crowd(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: 
     rows = np.arange(len(e_idx))
     return cand_v[rows, best], cand_t[rows, best]
 
-
-class CrowdMemory:
-    """The `predictive` planner's memory of the crowd (`marl_evo.sensors.tracking.remember`, with where each
-    agent started as a turning point), kept for the crowd guard, and its predictions
-    (`marl_evo.planning.predictive.predict`)."""
-
-    def __init__(self) -> None:
-        self._m: dict[str, np.ndarray] | None = None
-
-    def _fit(self, state: WorldState) -> dict[str, np.ndarray]:
-        e, n = state.pos.shape[:2]
-        if self._m is None or self._m["vel"].shape[:2] != (e, n):
-            self._m = {"vel": np.zeros((e, n, 2)), "prev": np.zeros((e, n, 2)), "turns": np.zeros((e, n, 2, 2)),
-                       "n_turns": np.zeros((e, n), np.int64), "seen": np.zeros((e, n), bool),
-                       "step": np.full(e, -1, np.int64)}
-        return self._m
-
-    KEYS = ("vel", "prev", "turns", "n_turns", "seen", "step")
-
-    def state_dict(self) -> dict[str, np.ndarray]:
-        """The memory as plain arrays (exact resume); empty before the first step."""
-        return {} if self._m is None else {k: self._m[k].copy() for k in self.KEYS}
-
-    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
-        """Restore `state_dict`; a ValueError names what does not fit."""
-        if not isinstance(state, dict) or (state and set(state) != set(self.KEYS)):
-            got = sorted(state) if isinstance(state, dict) else type(state).__name__
-            raise ValueError(f"crowd guard memory has keys {got}; expected {sorted(self.KEYS)}")
-        self._m = {k: np.array(state[k]) for k in self.KEYS} if state else None
-
-    def reset(self, state: WorldState, envs: np.ndarray) -> None:
-        m = self._fit(state)
-        for key in ("vel", "prev", "turns", "n_turns", "seen"):
-            m[key][envs] = 0
-        m["step"][envs] = -1
-
-    def predict(self, state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, horizon: int) -> np.ndarray:
-        """[M, H, N, 2] every other agent's predicted centres 1..horizon steps ahead (the memory advanced
-        once per step of each environment; an agent never predicts itself: its rows are far away)."""
-        m = self._fit(state)
-        out = np.full((len(e_idx), horizon, state.num_agents, 2), 1e6)
-        for k, (e, me) in enumerate(zip(e_idx.tolist(), n_idx.tolist())):
-            near = state.present[e].copy()
-            near[me] = False
-            if m["step"][e] != state.step_count[e]:
-                m["step"][e] = state.step_count[e]
-                remember(state.pos[e], state.vel[e], near, float(state.dt[e]), m["vel"][e], m["prev"][e],
-                         m["turns"][e], m["n_turns"][e], m["seen"][e])
-                if state.step_count[e] == 0:
-                    m["turns"][e, near, 0] = state.pos[e, near]
-                    m["n_turns"][e, near] = 1
-            idx = np.flatnonzero(near)
-            ahead = predict(state.pos[e, idx], m["vel"][e, idx], m["prev"][e, idx], m["turns"][e, idx],
-                            m["n_turns"][e, idx], float(state.dt[e]), horizon)
-            out[k, :, idx] = ahead[1:].transpose(1, 0, 2)
-        return out

@@ -44,9 +44,10 @@ from typing import Any
 import numpy as np
 
 from marl_evo.controllers.base import Controller
+from marl_evo.planning.crowd_guard import CROWD_HORIZON, guard_crowd
 from marl_evo.planning.gap_planner import farthest_reachable, gap_waypoints
-from marl_evo.planning.crowd_guard import CROWD_HORIZON, CrowdMemory, guard_crowd
 from marl_evo.planning.global_planner import GlobalPlanner
+from marl_evo.planning.predictive import CrowdMemory
 from marl_evo.planning.standing import StandingTracker
 from marl_evo.planning.wall_guard import guard_speeds
 from marl_evo.sensors.ga3c import ga3c_observation
@@ -299,7 +300,8 @@ class WaypointNavigator(Controller):
         speed = np.clip(out[e_idx, n_idx, 0], 0.0, state.v_max[e_idx, n_idx])
         turn = np.clip(out[e_idx, n_idx, 1], -state.max_turn[e_idx, n_idx], state.max_turn[e_idx, n_idx])
         if self.crowd_guard:
-            pred = self.crowd_memory.predict(state, e_idx, n_idx, CROWD_HORIZON)
+            near = self.crowd_memory.observe(state, e_idx, n_idx)
+            pred = self.crowd_memory.predict(state, e_idx, near, CROWD_HORIZON)
             speed, turn = guard_crowd(state, e_idx, n_idx, speed, turn, pred=pred)
         if self.wall_guard:
             ranges = self._ranges if self._ranges is not None and len(self._ranges) == len(e_idx) else None

@@ -38,7 +38,7 @@ from marl_evo.world.geometry import segment_distance
 from marl_evo.world.kinematics import wrap_angle
 from marl_evo.world.state import WorldState
 
-__all__ = ["PredictivePlanner", "predict"]
+__all__ = ["CrowdMemory", "PredictivePlanner", "predict"]
 
 SPEEDS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 TURNS = np.linspace(-1.0, 1.0, 7)
@@ -97,6 +97,88 @@ def predict(pos: np.ndarray, vel: np.ndarray, prev_vel: np.ndarray, turns: np.nd
     return out
 
 
+class CrowdMemory:
+    """What the `predictive` planner remembers of the crowd, per environment: every seen agent's last two
+    velocities and turning points (`marl_evo.sensors.tracking.remember`) and, with ``start_turns``, where
+    it stood at the episode's first step; and the predictions made from it (`predict`). The planner
+    keeps one, and so does the navigator's crowd guard (`marl_evo.planning.crowd_guard`)."""
+
+    KEYS = ("vel", "prev", "turns", "n_turns", "seen", "step")
+
+    def __init__(self, sensing_range: float = math.inf, start_turns: bool = True) -> None:
+        self.sensing_range = float(sensing_range)
+        self.start_turns = bool(start_turns)
+        self.arrays: dict[str, np.ndarray] | None = None
+
+    def fit(self, state: WorldState) -> dict[str, np.ndarray]:
+        """The memory arrays, (re)made empty where the batch's shape changed."""
+        e, n = state.pos.shape[:2]
+        m = self.arrays
+        if m is None or m["vel"].shape[:2] != (e, n):
+            m = self.arrays = {"vel": np.zeros((e, n, 2)), "prev": np.zeros((e, n, 2)),
+                               "turns": np.zeros((e, n, 2, 2)), "n_turns": np.zeros((e, n), np.int64),
+                               "seen": np.zeros((e, n), bool), "step": np.full(e, -1, np.int64)}
+        return m
+
+    def reset(self, state: WorldState, envs: np.ndarray) -> None:
+        """Forget environments ``envs`` (new episodes)."""
+        m = self.fit(state)
+        envs = np.asarray(envs)
+        for key in self.KEYS[:-1]:
+            m[key][envs] = 0
+        m["step"][envs] = -1
+
+    def observe(self, state: WorldState, e_idx: np.ndarray, me_idx: np.ndarray) -> np.ndarray:
+        """Which agents [M, N] each observer (e_idx, me_idx) sees; the memory of each of their environments
+        advanced once per step (by its first observer), all environments in one `remember`."""
+        m = self.fit(state)
+        rows = np.arange(len(e_idx))
+        near = state.present[e_idx].copy()
+        near[rows, me_idx] = False
+        near &= np.hypot(*np.moveaxis(state.pos[e_idx] - state.pos[e_idx, me_idx][:, None], -1, 0)) <= self.sensing_range
+        _, first = np.unique(e_idx, return_index=True)
+        first = first[m["step"][e_idx[first]] != state.step_count[e_idx[first]]]
+        if len(first):
+            envs, seen = e_idx[first], near[first]
+            m["step"][envs] = state.step_count[envs]
+            part = {k: m[k][envs] for k in ("vel", "prev", "turns", "n_turns", "seen")}
+            remember(state.pos[envs], state.vel[envs], seen, state.dt[envs][:, None], part["vel"], part["prev"],
+                     part["turns"], part["n_turns"], part["seen"])
+            if self.start_turns:  # where each agent starts: an end of its walk
+                start = (state.step_count[envs] == 0)[:, None] & seen
+                part["turns"][..., 0, :] = np.where(start[..., None], state.pos[envs], part["turns"][..., 0, :])
+                part["n_turns"][start] = 1
+            for k, v in part.items():
+                m[k][envs] = v
+        return near
+
+    def predict(self, state: WorldState, e_idx: np.ndarray, near: np.ndarray, horizon: int) -> np.ndarray:
+        """[M, horizon, N, 2] the predicted centres 1..horizon steps ahead of the agents each observer sees
+        (``near`` from `observe`; `predict` over all of them at once, the others far away)."""
+        m = self.fit(state)
+        out = np.full((len(e_idx), horizon, state.num_agents, 2), 1e6)
+        ks, js = np.nonzero(near)
+        es = e_idx[ks]
+        for dt in np.unique(state.dt[es]):  # one call per step length (one, in practice)
+            pick = state.dt[es] == dt
+            k, j, e = ks[pick], js[pick], es[pick]
+            ahead = predict(state.pos[e, j], m["vel"][e, j], m["prev"][e, j], m["turns"][e, j], m["n_turns"][e, j],
+                            float(dt), horizon)
+            out[k, :, j] = ahead[1:].transpose(1, 0, 2)
+        return out
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The memory as plain arrays (exact resume); empty before the first step."""
+        return {} if self.arrays is None else {k: self.arrays[k].copy() for k in self.KEYS}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore `state_dict`; a ValueError names what does not fit."""
+        if not isinstance(state, dict) or (state and set(state) != set(self.KEYS)):
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"crowd memory has keys {got}; expected {sorted(self.KEYS)}")
+        self.arrays = {k: np.array(state[k]) for k in self.KEYS} if state else None
+
+
 class PredictivePlanner(Controller):
     """Space-time planning on predicted pedestrian motion, replanned every step (module docstring).
 
@@ -150,47 +232,29 @@ class PredictivePlanner(Controller):
             raise ValueError(f"predictive: reverse_steps = {reverse_steps} must be in [0, horizon = {horizon}]")
         self.reverse_steps = int(reverse_steps)
         self.start_turns = bool(start_turns)
-        self._memory: dict[str, np.ndarray] | None = None
+        self.memory = CrowdMemory(self.sensing_range, self.start_turns)
         self._static: dict[tuple[int, int], tuple] = {}
         self._walls: dict[int, tuple] = {}
         self._offsets = move_offsets(move_widths(self.resolution, 0.2, relaxed=False))
 
     def reset(self, state: WorldState, envs: np.ndarray) -> None:
-        self._fit(state)
-        m = self._memory
+        self.memory.reset(state, envs)
         for e in np.asarray(envs).tolist():
-            m["vel"][e] = 0.0
-            m["prev"][e] = 0.0
-            m["turns"][e] = 0.0
-            m["n_turns"][e] = 0
-            m["seen"][e] = False
-            m["step"][e] = -1
             for key in [k for k in self._static if k[0] == e]:
                 del self._static[key]
             self._walls.pop(e, None)
 
+    @property
+    def _memory(self) -> dict[str, np.ndarray] | None:
+        """The memory's arrays (`CrowdMemory`)."""
+        return self.memory.arrays
+
     def _fit(self, state: WorldState) -> None:
-        e, n = state.pos.shape[:2]
-        m = self._memory
-        if m is None or m["vel"].shape[:2] != (e, n):
-            self._memory = {"vel": np.zeros((e, n, 2)), "prev": np.zeros((e, n, 2)), "turns": np.zeros((e, n, 2, 2)),
-                            "n_turns": np.zeros((e, n), np.int64), "seen": np.zeros((e, n), bool),
-                            "step": np.full(e, -1, np.int64)}
+        self.memory.fit(state)
 
     def _observe(self, state: WorldState, e: int, me: int) -> np.ndarray:
         """Update the memory of environment ``e`` (once per step) and return which agents are seen."""
-        m = self._memory
-        near = state.present[e].copy()
-        near[me] = False
-        near &= np.hypot(*(state.pos[e] - state.pos[e, me]).T) <= self.sensing_range
-        if m["step"][e] != state.step_count[e]:
-            m["step"][e] = state.step_count[e]
-            remember(state.pos[e], state.vel[e], near, float(state.dt[e]), m["vel"][e], m["prev"][e],
-                     m["turns"][e], m["n_turns"][e], m["seen"][e])
-            if self.start_turns and state.step_count[e] == 0:  # where each agent starts: an end of its walk
-                m["turns"][e, near, 0] = state.pos[e, near]
-                m["n_turns"][e, near] = 1
-        return near
+        return self.memory.observe(state, np.array([e]), np.array([me]))[0]
 
     def act(self, state: WorldState, mask: np.ndarray, obs: np.ndarray | None,
             cost_to_go: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:

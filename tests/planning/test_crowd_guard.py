@@ -6,8 +6,8 @@ import numpy as np
 
 from marl_evo import EnvConfig, paper_ranges
 from marl_evo.evaluation.rollout import run_seeds
-from marl_evo.planning.crowd_guard import CrowdMemory, _first_contact, guard_crowd
-from marl_evo.planning.predictive import PredictivePlanner
+from marl_evo.planning.crowd_guard import _first_contact, guard_crowd
+from marl_evo.planning.predictive import CrowdMemory, PredictivePlanner
 from marl_evo.simulation import CrowdSimulation
 
 OPEN = EnvConfig(room_number=0, pedestrian_number=1, end_on_collision=False)
@@ -59,10 +59,10 @@ def test_the_guard_memory_is_the_predictive_planners_own():
     mask[:, 0] = True
     e_idx, n_idx = np.nonzero(mask)
     for _ in range(30):
-        memory.predict(sim.state, e_idx, n_idx, 8)
+        memory.predict(sim.state, e_idx, memory.observe(sim.state, e_idx, n_idx), 8)
         sim.step()
         for key in ("vel", "prev", "turns", "n_turns", "seen"):
-            np.testing.assert_array_equal(memory._m[key], planner._memory[key], err_msg=key)
+            np.testing.assert_array_equal(memory.arrays[key], planner._memory[key], err_msg=key)
 
 
 def test_the_crowd_guard_keeps_a_straight_driver_out_of_collisions():
