@@ -35,8 +35,10 @@ draw_seeds)`` for their seeds and scenarios (it may set the slots' configs on th
 first, ``slots.finished(sim, ended, episodes)`` with the finished robot episodes (per ended slot:
 success, collisions, length and the PerfScore terms up to the first collision). Its
 ``state_dict(sim)`` is part of `get_state` under its ``state_keys`` (checked by ``checked_state``
-and restored by ``load_state``). Prefetching is off then: the config of an upcoming episode is known
-only when it starts, so scenarios cannot be drawn ahead honestly. While ``slots.ready`` is false (a
+and restored by ``load_state``). Prefetching needs the configs of the upcoming episodes: slots that
+know them ahead (``draws_ahead``, ``upcoming(n)``: a curriculum whose proposals do not depend on its
+observations, such as the uniform one) have the scenarios of the next `SLOTS_AHEAD` episodes drawn in
+the worker; for the others a config is known only when its episode starts, and prefetching is off. While ``slots.ready`` is false (a
 curriculum before its first update) the environment starts no episode (observations are zeros) until
 `reset` is called. The environment knows nothing of curricula.
 
@@ -78,6 +80,9 @@ FIRST_COLLISION_TERMS = ("first_goal", "first_wall", "first_pedestrian")
 """Accumulators of the PerfScore terms up to and including the step of the robot's first collision."""
 SEED_BLOCK = 256
 """Episode seeds are drawn from the stream this many at a time."""
+SLOTS_AHEAD = 128
+"""With a curriculum that knows its next configs: the scenarios of this many upcoming episodes are being
+drawn in the prefetcher's worker at any time."""
 GOAL_KINDS = ("goal", "waypoint")
 GUARD_KINDS = ("wall", "crowd")
 """The navigator's guards a training batch can act through (``guards``), in the order they are written."""
@@ -138,8 +143,10 @@ class CrowdVecEnv(VecEnv):
         map_pool: draw maps from this many cached maps per config (None: a new map every episode).
         device: where the returned tensors live (the simulation runs on the CPU).
         prefetch: draw the next episodes' scenarios ahead in a worker process
-            (`marl_evo.world.prefetch`); needs a map pool and one config for every environment (else
-            it is off, and off with ``slots``). It changes no episode, only where the scenarios are drawn.
+            (`marl_evo.world.prefetch`); needs a map pool, and one config for every environment or
+            ``slots`` that know their next episodes' configs ahead (``slots.draws_ahead``: a curriculum
+            whose proposals do not depend on its observations); else it is off. It changes no episode,
+            only where the scenarios are drawn.
         slots: decides each slot's next episode and sees every finished robot episode (module
             docstring; `marl_evo.training.slots.CurriculumSlots` for a curriculum); ``config`` then gives
             the batch's fixed parameters (sensors, time limit) and the configs until the first `reset`.
@@ -233,10 +240,12 @@ class CrowdVecEnv(VecEnv):
         self._agent_index = np.tile(np.arange(self.agents_per_env), e)
         self._seed_rng = np.random.default_rng(self.seed)
         self._upcoming: list[int] = []  # seeds drawn from the stream, not yet used
+        ahead = getattr(slots, "draws_ahead", False) if slots is not None else len(set(configs)) == 1
         self._prefetcher = (
             ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK)
-            if prefetch and map_pool and len(set(configs)) == 1 and slots is None else None
+            if prefetch and map_pool and ahead else None
         )
+        self._scheduled: dict[int, EnvConfig] = {}  # with slots: the seeds handed to the prefetcher, and their configs
         self.episode_seeds = np.zeros(e, np.int64)
         self._respawns = np.zeros((e, self.agents_per_env), np.int64)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
@@ -266,10 +275,25 @@ class CrowdVecEnv(VecEnv):
         while len(self._upcoming) < n + ahead:
             block = [int(s) for s in self._seed_rng.integers(TRAINING_SEED_BASE, 2**62, size=SEED_BLOCK)]
             self._upcoming.extend(block)
-            if self._prefetcher is not None:
+            if self._prefetcher is not None and self.slots is None:
                 self._prefetcher.schedule(self.sim.configs[0], block)
         seeds, self._upcoming = self._upcoming[:n], self._upcoming[n:]
         return seeds
+
+    def _schedule_ahead(self) -> None:
+        """With slots that know their next configs: hand the prefetcher the (config, seed) pairs of the
+        next `SLOTS_AHEAD` episodes that it was not given yet. The k-th upcoming seed goes with the k-th
+        upcoming config (a placement redraw shifts them: those pairs are given again)."""
+        if self._prefetcher is None or self.slots is None:
+            return
+        while len(self._upcoming) < SLOTS_AHEAD:
+            self._upcoming.extend(int(s) for s in self._seed_rng.integers(TRAINING_SEED_BASE, 2**62, size=SEED_BLOCK))
+        configs = self.slots.upcoming(SLOTS_AHEAD)
+        seeds = self._upcoming[: len(configs)]
+        new = [(c, s) for c, s in zip(configs, seeds) if self._scheduled.get(s) is not c]
+        if new:
+            self._prefetcher.schedule_pairs(new)
+        self._scheduled = dict(zip(seeds, configs))
 
     def _waypoint_navigator(self) -> Any:
         """The navigator ``wp+SPEC`` wraps a policy of this observation kind in at evaluation
@@ -297,7 +321,9 @@ class CrowdVecEnv(VecEnv):
 
     def _reset_envs(self, envs: np.ndarray) -> None:
         if self.slots is not None:
-            seeds, scenarios = self.slots.start(self.sim, envs, self._draw_seeds)
+            drawn = self._prefetcher.take if self._prefetcher is not None else None
+            seeds, scenarios = self.slots.start(self.sim, envs, self._draw_seeds, drawn)
+            self._schedule_ahead()
         else:
             seeds = self._draw_seeds(len(envs))
             scenarios = None
@@ -441,7 +467,8 @@ class CrowdVecEnv(VecEnv):
         with a ValueError naming the key, before anything changes but the episodes' scenarios."""
         keys = (_STATE_KEYS | (self.slots.state_keys if self.slots is not None else frozenset())
                 | (_NAVIGATOR_KEYS if self.navigator is not None else frozenset()))
-        if not isinstance(state, dict) or set(state) != keys:
+        optional = getattr(self.slots, "optional_state_keys", frozenset()) if self.slots is not None else frozenset()
+        if not isinstance(state, dict) or not keys <= set(state) <= keys | optional:
             got = sorted(state) if isinstance(state, dict) else type(state).__name__
             raise ValueError(f"environment state has keys {got}; expected {sorted(keys)}")
         if state["cfg"] != self.cfg:
@@ -489,8 +516,9 @@ class CrowdVecEnv(VecEnv):
         self._acc = acc
         self.episode_length_buf = torch.from_numpy(rest["episode_length_buf"]).to(self.device)
         self._upcoming = [int(x) for x in rest["upcoming_seeds"]]
-        if self._prefetcher is not None and self._upcoming:
+        if self._prefetcher is not None and self.slots is None and self._upcoming:
             self._prefetcher.schedule(self.sim.configs[0], self._upcoming)
+        self._scheduled = {}  # drawn ahead again at the next episode start: after the curriculum's state is back
         if navigator is not None:
             self.navigator = navigator
             t = torch.from_numpy(observation).to(self.device)

@@ -14,6 +14,11 @@ closest approaches and the velocity-obstacle map) on its env and PPO settings, w
 features cached in the batch's observations (`marl_evo.training.features.FeatureCache`, what training
 does) and computed in every forward pass; the two alternate on the same batch, and their ratio.
 
+As-trained rows (`as_trained_rows`, in the full run): the shipped navigator's PPO phase exactly as
+``marl-evo train policies/ppo_rooms.toml`` runs it (its uniform curriculum: a new config and map almost
+every episode; the navigator's waypoints), end to end over its learner alone, with the upcoming
+scenarios drawn in the prefetcher's worker and in the loop.
+
 Curriculum rows (`curriculum_rows`, in the full run): the same PPO loop as ``marl-evo train`` with each
 shipped curriculum (curricula/NAME.toml, unchanged) on the paper's training ranges (their fixed
 parameters: rooms, 28 m arena, 360-beam lidar), against plain training on the ranges' moderate config
@@ -294,6 +299,70 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
     return out
 
 
+NAVIGATOR_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "ppo_rooms.toml"
+NAVIGATOR_POLICY = NAVIGATOR_CONFIG.with_suffix(".pt")
+
+
+def as_trained_rows(quick: bool = False, *, config: str | Path = NAVIGATOR_CONFIG,
+                    policy: str | Path | None = NAVIGATOR_POLICY) -> list[Row]:
+    """The shipped navigator's PPO phase as ``marl-evo train`` runs it (``policies/ppo_rooms.toml``: its
+    uniform curriculum, so a new config and map almost every episode, the navigator's waypoints in the
+    observations, the config's threads), from the shipped policy's weights (so episodes last as long as
+    they do late in the run), timed end to end with the upcoming episodes' scenarios drawn in the
+    prefetcher's worker and in the loop (the two alternate in one run), each over its learner alone."""
+    import tempfile
+
+    from marl_evo.threads import current_threads, limit_threads, restore_threads
+    from marl_evo.training.imitation import load_start
+
+    num_envs, steps = (16, 16) if quick else (64, 32)
+    iterations = 1 if quick else 3
+    resolved = load_training_config(config)
+    resolved.update(num_envs=num_envs)
+    resolved["runner"] = {**resolved["runner"], "num_steps_per_env": steps, "save_interval": 100000}
+    if policy is not None and Path(policy).is_file():
+        resolved["init"] = str(policy)
+    before = current_threads()
+    limit_threads(resolved["threads"])
+    runners, courses = {}, {}
+    tmp = tempfile.TemporaryDirectory()
+    try:
+        for prefetch in (True, False):
+            cfg = {**resolved, "prefetch": prefetch}
+            courses[prefetch] = course = CurriculumTraining(cfg, Path(tmp.name) / str(prefetch))
+            torch.manual_seed(0)
+            env = build_env(cfg, course.curriculum)
+            with contextlib.redirect_stdout(io.StringIO()):
+                runner = runner_class()(FeatureCache.wrap(env, cfg, share=True), train_cfg(cfg), log_dir=None,
+                                        device="cpu")
+                runner.policy = policy_meta(cfg, env)
+                if cfg.get("init"):
+                    load_start(cfg, runner.alg.actor)
+                course.start(runner, env, 0)
+                runner.iteration_callbacks.append(course.after_iteration)
+            runners[prefetch] = runner
+        batch = num_envs * steps
+        e2e: dict[bool, list[float]] = {True: [], False: []}
+        learner: dict[bool, list[float]] = {True: [], False: []}
+        for _ in range(2 if quick else 3):  # alternating: both see the same machine load
+            for prefetch, runner in runners.items():
+                e2e[prefetch].append(time_learn(runner, iterations) / (iterations * batch))
+                learner[prefetch].append(_time_update(runner, 1 if quick else 3) / batch)
+    finally:
+        for runner in runners.values():
+            runner.env.close()
+        tmp.cleanup()
+        restore_threads(before)
+    out: list[Row] = []
+    name = f"shipped navigator's training as run ({Path(config).name}: curriculum, waypoints), {num_envs} envs x {steps} steps"
+    for prefetch in (True, False):
+        how = "scenarios drawn in the worker" if prefetch else "scenarios drawn in the loop (before)"
+        rate, alone = 1 / min(e2e[prefetch]), 1 / min(learner[prefetch])
+        out.append((f"PPO end to end, {name}, {how}", rate, "samples/s"))
+        out.append((f"{name}: end to end / learner alone, {how}", rate / alone, "x"))
+    return out
+
+
 def rows(quick: bool = False) -> list[Row]:
     num_envs, steps = (16, 16) if quick else (64, 32)
     iterations = 2 if quick else 5
@@ -322,6 +391,7 @@ def rows(quick: bool = False) -> list[Row]:
     out.extend(feature_cache_rows(quick))
     out.extend(end_to_end_rows(quick))
     if not quick:  # each curriculum's first update scores configs: tens of seconds, not a quick figure
+        out.extend(as_trained_rows())  # (its 360-beam rooms and first update take seconds too)
         out.extend(curriculum_rows())
     return out
 

@@ -139,6 +139,10 @@ class Curriculum:
 
     name: ClassVar[str] = ""
     Options: ClassVar[type] = object
+    outcome_free: ClassVar[bool] = False
+    """True where the proposals do not depend on what the curriculum observes or how it is updated:
+    ``propose(a)`` then ``propose(b)`` gives what ``propose(a + b)`` gives, whatever happens between, so
+    a learner may draw them ahead (and draw their scenarios in a worker)."""
 
     def __init__(self, options: Any, ranges: VariableRanges, seed: int | np.random.SeedSequence = 0,
                  *, ranker: Callable[..., Any] | None = None) -> None:

@@ -24,6 +24,7 @@ class Uniform(Curriculum):
     continuous variable uniform between its ends, each integer and each level equally likely."""
 
     Options = NoOptions
+    outcome_free = True
 
     def _propose(self, n: int) -> list[Proposal]:
         return [Proposal(self.ranges.sample(self.rng)) for _ in range(n)]
@@ -37,6 +38,7 @@ class FixedHardest(Curriculum):
     """Every episode at the hardest end of every variable."""
 
     Options = NoOptions
+    outcome_free = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

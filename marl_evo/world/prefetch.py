@@ -3,8 +3,11 @@
 A scenario is a pure function of (config, seed, pedestrian controller, map pool), so where it is drawn
 changes nothing: a learner that knows its next episode seeds (`marl_evo.vec_env.CrowdVecEnv` draws
 them in blocks) hands them to a `ScenarioPrefetcher`, whose worker builds them on the other core while
-the simulation steps. Maps travel as their pool index and are taken from the local map cache, so only
-the agents cross the process boundary. A scenario that is not ready when it is needed is built locally
+the simulation steps. Under one config (`schedule`) maps travel as their pool index and are taken from
+the local map cache, so only the agents cross the process boundary; under a curriculum's configs
+(`schedule_pairs`: each (config, seed) pair of the episodes to come, most configs seen once) the map
+travels too (a small pickle; the map is what costs most to draw). A scenario that is not ready when it
+is needed, or whose agents cannot be placed (`PlacementError`: the learner redraws it), is built locally
 (never waited for): the prefetcher can make a run faster, never different.
 """
 
@@ -15,21 +18,38 @@ from concurrent.futures import Future
 
 from marl_evo.config import EnvConfig
 from marl_evo.executors import process_pool
+from marl_evo.maps.base import Map
+from marl_evo.world.placement import PlacementError
 from marl_evo.world.scenario import Scenario, build_scenario, cached_map
 
 CHUNK = 32
 """Scenarios built per worker task (fewer, larger messages between the processes)."""
 
-_Transport = tuple  # (seed, agents, key, map_index): a scenario without its config and map
+MAPS_KEPT = 256
+"""Maps that came with scheduled pairs kept per (config, pool index), so a config seen again reuses one
+map object (and the caches it has built) as the local map cache would."""
+
+_Transport = tuple  # (seed, agents, key, map_index, map or None): a scenario without its config
 
 
 def build_for_transport(config: EnvConfig, seeds: Sequence[int], pedestrian_controller: str | None,
                         map_pool: int) -> list[_Transport]:
     """The scenarios of ``seeds``, without their config and map (run in the worker)."""
-    out = []
-    for seed in seeds:
-        s = build_scenario(config, int(seed), pedestrian_controller=pedestrian_controller, map_pool=map_pool)
-        out.append((s.seed, s.agents, s.key, s.map_index))
+    return build_pairs_for_transport([(config, s) for s in seeds], pedestrian_controller, map_pool, ship_maps=False)
+
+
+def build_pairs_for_transport(pairs: Sequence[tuple[EnvConfig, int]], pedestrian_controller: str | None,
+                              map_pool: int, ship_maps: bool = True) -> list[_Transport | None]:
+    """The scenarios of (config, seed) ``pairs``, without their config, with their map if ``ship_maps``;
+    None for a pair whose agents cannot be placed (run in the worker)."""
+    out: list[_Transport | None] = []
+    for config, seed in pairs:
+        try:
+            s = build_scenario(config, int(seed), pedestrian_controller=pedestrian_controller, map_pool=map_pool)
+        except PlacementError:
+            out.append(None)
+            continue
+        out.append((s.seed, s.agents, s.key, s.map_index, s.map if ship_maps else None))
     return out
 
 
@@ -50,23 +70,37 @@ class ScenarioPrefetcher:
         self.map_pool = int(map_pool)
         self.ahead = int(ahead)
         self._pool = process_pool(1)
-        self._pending: list[tuple[EnvConfig, int, Future]] = []  # config, last position, task
+        self._pending: list[tuple[list[EnvConfig], int, Future]] = []  # each pair's config, last position, task
         self._position: dict[int, int] = {}  # seed -> its place in the scheduled order
         self._scheduled = 0
         self._ready: dict[tuple[EnvConfig, int], _Transport] = {}
+        self._maps: dict[tuple[EnvConfig, int], Map] = {}
         self.hits = 0
         self.misses = 0
 
     def schedule(self, config: EnvConfig, seeds: Sequence[int]) -> None:
         """Start building the scenarios of ``seeds`` (in this order) under ``config``."""
         seeds = [int(s) for s in seeds]
+        for start in range(0, len(seeds), CHUNK):
+            chunk = seeds[start : start + CHUNK]
+            self._submit([config] * len(chunk), chunk, build_for_transport, config, chunk)
+
+    def schedule_pairs(self, pairs: Sequence[tuple[EnvConfig, int]]) -> None:
+        """Start building the scenarios of (config, seed) ``pairs`` (in this order), their maps shipped."""
+        pairs = [(c, int(s)) for c, s in pairs]
+        for start in range(0, len(pairs), CHUNK):
+            chunk = pairs[start : start + CHUNK]
+            self._submit([c for c, _ in chunk], [s for _, s in chunk], build_pairs_for_transport, chunk)
+
+    def _submit(self, configs: list[EnvConfig], seeds: list[int], fn, *args) -> None:
+        try:
+            future = self._pool.submit(fn, *args, self.pedestrian_controller, self.map_pool)
+        except Exception:  # noqa: BLE001 - a broken worker only means these scenarios are built locally
+            return
         for seed in seeds:
             self._position[seed] = self._scheduled
             self._scheduled += 1
-        for start in range(0, len(seeds), CHUNK):
-            chunk = seeds[start : start + CHUNK]
-            future = self._pool.submit(build_for_transport, config, chunk, self.pedestrian_controller, self.map_pool)
-            self._pending.append((config, self._position[chunk[-1]], future))
+        self._pending.append((configs, self._position[seeds[-1]], future))
 
     def take(self, config: EnvConfig, seed: int) -> Scenario | None:
         """The scenario of (config, seed) if the worker has built it, else None (build it yourself)."""
@@ -79,21 +113,28 @@ class ScenarioPrefetcher:
                 self._pending = [p for p in self._pending if p[1] > position or not p[2].cancel()]
             return None
         self.hits += 1
-        seed_, agents, key, map_index = item
-        return Scenario(config, seed_, cached_map(config, map_index), agents, key, map_index)
+        seed_, agents, key, map_index, shipped = item
+        if shipped is None:
+            world = cached_map(config, map_index)
+        else:
+            world = self._maps.setdefault((config, map_index), shipped)
+            while len(self._maps) > MAPS_KEPT:
+                self._maps.pop(next(iter(self._maps)))
+        return Scenario(config, seed_, world, agents, key, map_index)
 
     def _collect(self) -> None:
         still = []
-        for config, last, future in self._pending:
+        for configs, last, future in self._pending:
             if not future.done():
-                still.append((config, last, future))
+                still.append((configs, last, future))
                 continue
             try:
                 items = future.result()
             except Exception:  # noqa: BLE001 - a lost chunk only means those scenarios are built locally
                 continue
-            for item in items:
-                self._ready[(config, item[0])] = item
+            for config, item in zip(configs, items):
+                if item is not None:  # None: its agents could not be placed (the learner redraws it)
+                    self._ready[(config, item[0])] = item
         self._pending = still
         while len(self._ready) > self.ahead:  # drop the oldest unclaimed (e.g. after a state restore)
             self._ready.pop(next(iter(self._ready)))
@@ -111,6 +152,7 @@ class ScenarioPrefetcher:
         self._pending = []
         self._ready = {}
         self._position = {}
+        self._maps = {}
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
         try:

@@ -28,15 +28,17 @@ def _curriculum(name: str, seed: int = 3, first_update: bool = True):
     return curriculum, base
 
 
-@pytest.mark.parametrize("name", ["uniform", "ect"])
-def test_curriculum_slots_resume_exactly(name):
+@pytest.mark.parametrize("name,prefetch_first", [("uniform", True), ("uniform", False), ("ect", True)])
+def test_curriculum_slots_resume_exactly(name, prefetch_first):
     """Slots run the curriculum's configs; the state (slot configs and sources included, through the
-    plain checkpoint form) restored into a fresh environment, then the curriculum's, continues exactly."""
+    plain checkpoint form) restored into a fresh environment, then the curriculum's, continues exactly,
+    whether either run draws its scenarios ahead or not."""
     from marl_evo.training.state import from_plain, to_plain
 
     cur, base = _curriculum(name)
-    env = CrowdVecEnv(base, 4, seed=5, map_pool=8, slots=CurriculumSlots(cur), prefetch=True)
-    assert env.prefetcher is None  # prefetching is off with a curriculum
+    env = CrowdVecEnv(base, 4, seed=5, map_pool=8, slots=CurriculumSlots(cur), prefetch=prefetch_first)
+    # the uniform curriculum's proposals do not depend on what it sees: its scenarios are drawn ahead
+    assert (env.prefetcher is not None) == (name == "uniform" and prefetch_first)
     gen = torch.Generator().manual_seed(0)
     actions = [torch.rand(4, 2, generator=gen) * 2 - 1 for _ in range(50)]
     for a in actions[:20]:
@@ -45,16 +47,47 @@ def test_curriculum_slots_resume_exactly(name):
     assert len(saved["configs"]) == 4 and len(saved["sources"]) == 4
     first = [env.step(a) for a in actions[20:]]
 
-    cur2, _ = _curriculum(name)
-    env2 = CrowdVecEnv(base, 4, seed=5, map_pool=8, slots=CurriculumSlots(cur2))
-    env2.set_state(from_plain(saved))  # the environment first, then its curriculum (as a checkpoint does)
-    cur2.load_state_dict(from_plain(saved_cur))
-    second = [env2.step(a) for a in actions[20:]]
-    for (o1, r1, d1, _), (o2, r2, d2, _) in zip(first, second):
-        assert torch.equal(o1["policy"], o2["policy"]) and torch.equal(r1, r2) and torch.equal(d1, d2)
-    assert env.sim.configs == env2.sim.configs and cur.state_dict()["since"] == cur2.state_dict()["since"]
+    for prefetch in (False, True):  # resumed with and without drawing ahead
+        cur2, _ = _curriculum(name)
+        env2 = CrowdVecEnv(base, 4, seed=5, map_pool=8, slots=CurriculumSlots(cur2), prefetch=prefetch)
+        env2.set_state(from_plain(saved))  # the environment first, then its curriculum (as a checkpoint does)
+        cur2.load_state_dict(from_plain(saved_cur))
+        second = [env2.step(a) for a in actions[20:]]
+        for (o1, r1, d1, _), (o2, r2, d2, _) in zip(first, second):
+            assert torch.equal(o1["policy"], o2["policy"]) and torch.equal(r1, r2) and torch.equal(d1, d2)
+        assert env.sim.configs == env2.sim.configs and cur.state_dict()["since"] == cur2.state_dict()["since"]
+        env2.close()
     if name == "uniform":
         assert len(set(env.sim.configs)) > 1
+        assert ("queued" in saved) == prefetch_first  # proposals drawn ahead travel with the state
+    env.close()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_drawing_a_curriculums_scenarios_ahead_changes_no_episode(seed):
+    """With an outcome-free curriculum (uniform) the prefetcher's worker draws the upcoming episodes'
+    scenarios: the episodes (configs, seeds, observations, rewards) are those drawn in the loop, and most
+    scenarios do come from the worker."""
+    runs = []
+    for prefetch in (True, False):
+        cur, base = _curriculum("uniform", seed=seed)
+        env = CrowdVecEnv(base, 4, seed=seed, map_pool=8, slots=CurriculumSlots(cur), prefetch=prefetch)
+        gen = torch.Generator().manual_seed(seed)
+        steps, seeds, configs = [], [], []
+        for i in range(40):
+            if prefetch and i == 5:
+                env.prefetcher.wait(timeout=120)  # let the worker get ahead (it always is in a long run)
+            steps.append(env.step(torch.rand(4, 2, generator=gen) * 2 - 1))
+            seeds.append(env.episode_seeds.copy())
+            configs.append(list(env.sim.configs))
+        runs.append((steps, seeds, configs, env.prefetcher.hits if prefetch else 0))
+        env.close()
+    (a, seeds_a, configs_a, hits), (b, seeds_b, configs_b, _) = runs
+    for (o1, r1, d1, _), (o2, r2, d2, _) in zip(a, b):
+        assert torch.equal(o1["policy"], o2["policy"]) and torch.equal(r1, r2) and torch.equal(d1, d2)
+    assert all(np.array_equal(x, y) for x, y in zip(seeds_a, seeds_b)) and configs_a == configs_b
+    started = len({int(s) for row in seeds_a for s in row})
+    assert started > 6 and hits >= started // 2
 
 
 def test_curriculum_sees_every_finished_robot_episode():

@@ -51,6 +51,28 @@ def test_worker_scenarios_equal_local_ones():
         pf.close()
 
 
+def test_scheduled_pairs_come_with_their_maps_and_equal_local_ones():
+    """(config, seed) pairs of many configs (a curriculum's): each scenario, its map shipped from the
+    worker, equals the local one; a config seen twice reuses one map object; an unplaceable pair is
+    not built (the learner redraws it locally)."""
+    rooms = TINY.replace(map_family="rooms", arena_size=12.0, room_number=3)
+    crowded = EnvConfig(map_family="empty", arena_size=4.0, pedestrian_number=40, goal_distance_min=1.0)
+    pairs = [(rooms, 4), (TINY.replace(pedestrian_number=2), 9), (rooms, 12), (crowded, 1), (TINY, 2**41 + 3)]
+    pf = ScenarioPrefetcher(None, map_pool=4)
+    try:
+        pf.schedule_pairs(pairs)
+        pf.wait(timeout=120)
+        got = {pair: pf.take(*pair) for pair in pairs}
+        assert got[(crowded, 1)] is None and pf.misses == 1 and pf.hits == 4
+        for (config, seed), scenario in got.items():
+            if scenario is not None:
+                assert same_scenario(scenario, build_scenario(config, seed, map_pool=4))
+        if got[(rooms, 4)].map_index == got[(rooms, 12)].map_index:
+            assert got[(rooms, 4)].map is got[(rooms, 12)].map
+    finally:
+        pf.close()
+
+
 def test_needs_a_map_pool():
     with pytest.raises(ValueError, match="map pool"):
         ScenarioPrefetcher(None, map_pool=0)
