@@ -54,6 +54,7 @@ exactly too. The default ``goal = "goal"`` changes nothing.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -65,6 +66,7 @@ from tensordict import TensorDict
 from marl_evo.config import EnvConfig
 from marl_evo.controllers.action_codes import ACTION_KINDS, decode_actions, num_actions
 from marl_evo.controllers.policy import PolicyController
+from marl_evo.planning.global_planner import prime, robot_plans_ahead
 from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.sensors.observation import OBSERVATION_KINDS, reads_memory
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
@@ -241,8 +243,11 @@ class CrowdVecEnv(VecEnv):
         self._seed_rng = np.random.default_rng(self.seed)
         self._upcoming: list[int] = []  # seeds drawn from the stream, not yet used
         ahead = getattr(slots, "draws_ahead", False) if slots is not None else len(set(configs)) == 1
+        # with the navigator, the worker also makes each robot's first plan of its episode
+        prepare = (functools.partial(robot_plans_ahead, margin=self.navigator.planner.margin)
+                   if self.navigator is not None else None)
         self._prefetcher = (
-            ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK)
+            ScenarioPrefetcher(self.sim.pedestrian_controller, map_pool, ahead=4 * SEED_BLOCK, prepare=prepare)
             if prefetch and map_pool and ahead else None
         )
         self._scheduled: dict[int, EnvConfig] = {}  # with slots: the seeds handed to the prefetcher, and their configs
@@ -320,17 +325,28 @@ class CrowdVecEnv(VecEnv):
         return self._obs
 
     def _reset_envs(self, envs: np.ndarray) -> None:
+        primed: list[tuple[Any, Any]] = []  # (scenario, the robot's first plans made in the worker)
+
+        def drawn(config: EnvConfig, seed: int) -> Any:
+            scenario, plans = self._prefetcher.take_prepared(config, seed)
+            if plans is not None:
+                primed.append((scenario, plans))
+            return scenario
+
         if self.slots is not None:
-            drawn = self._prefetcher.take if self._prefetcher is not None else None
-            seeds, scenarios = self.slots.start(self.sim, envs, self._draw_seeds, drawn)
+            seeds, scenarios = self.slots.start(self.sim, envs, self._draw_seeds,
+                                                drawn if self._prefetcher is not None else None)
             self._schedule_ahead()
         else:
             seeds = self._draw_seeds(len(envs))
             scenarios = None
             if self._prefetcher is not None:
-                scenarios = [self._prefetcher.take(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
+                scenarios = [drawn(self.sim.configs[e], s) for e, s in zip(envs, seeds)]
         self.sim.reset(seeds, envs, scenarios=scenarios)
         if self.navigator is not None:
+            for scenario, plans in primed:
+                robot = scenario.agents[0]
+                prime(scenario.map.walls, robot.position, robot.goal, plans)
             self.navigator.reset(self.sim.state, envs)
         self.episode_seeds[envs] = seeds
         self._respawns[envs] = 0

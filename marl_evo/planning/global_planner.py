@@ -30,7 +30,8 @@ from marl_evo.maps.base import Map
 from marl_evo.maps.paths import pull_string
 from marl_evo.world.state import WorldState
 
-__all__ = ["GlobalPlanner", "map_from_walls", "plan_path", "polyline_length", "resample", "tighten"]
+__all__ = ["GlobalPlanner", "map_from_walls", "plan_margins", "plan_path", "plans_ahead", "polyline_length", "prime",
+           "resample", "robot_plans_ahead", "tighten"]
 
 _MAP_CACHE_SIZE = 64
 _maps: OrderedDict[bytes, Map | None] = OrderedDict()
@@ -129,6 +130,48 @@ def cached_plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, cle
     return path
 
 
+def plan_margins(margin: float) -> list[float]:
+    """The clearances over the agent's radius a plan tries in turn, widest first: ``margin``, at most
+    0.1 m (every generated map is connected for the robot's radius + 0.1 m), then none."""
+    return sorted({float(margin), min(float(margin), 0.1), 0.0}, reverse=True)
+
+
+def plans_ahead(walls: np.ndarray, start: np.ndarray, goal: np.ndarray, radius: float,
+                margin: float) -> list[tuple[float, np.ndarray | None]]:
+    """The (clearance, path or None) pairs an agent's first plan of an episode computes on the map of
+    ``walls`` when it has no standing agents to go around (`GlobalPlanner` tries `plan_margins` in turn
+    until one gives a path): made where the episode is drawn ahead, handed to the planner by `prime`."""
+    world = map_from_walls(walls)
+    out: list[tuple[float, np.ndarray | None]] = []
+    for m in plan_margins(margin):
+        clearance = float(radius) + m
+        path = plan_path(world, start, goal, clearance)
+        out.append((clearance, path))
+        if path is not None:
+            break
+    return out
+
+
+def robot_plans_ahead(scenario, margin: float) -> list[tuple[float, np.ndarray | None]]:
+    """`plans_ahead` for a scenario's robot (agent 0) on the scenario's map (a prefetcher's ``prepare``)."""
+    robot = scenario.agents[0]
+    return plans_ahead(scenario.map.walls, robot.position, robot.goal, robot.radius, margin)
+
+
+def prime(walls: np.ndarray, start: np.ndarray, goal: np.ndarray, plans: list[tuple[float, np.ndarray | None]]) -> None:
+    """Put plans made elsewhere (`plans_ahead`, in a worker) into `cached_plan_path`'s memory, as if
+    they had been made here: the planner then takes them instead of planning (the same paths, since a
+    plan is a pure function of the map, the ends and the clearance)."""
+    world = map_from_walls(walls)
+    start = np.asarray(start, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal, dtype=np.float64).reshape(2)
+    for clearance, path in plans:
+        _paths[(id(world), start.tobytes(), goal.tobytes(), float(clearance))] = (world, None if path is None else path.copy())
+        _paths.move_to_end((id(world), start.tobytes(), goal.tobytes(), float(clearance)))
+    while len(_paths) > _PATH_CACHE_SIZE:
+        _paths.popitem(last=False)
+
+
 def tighten(world: Map, path: np.ndarray, clearance: float, spacing: float = 0.05, passes: int = 2) -> np.ndarray:
     """A shorter path with the same ends: ``passes`` times, resample every ``spacing`` metres and pull
     the string (from each kept point, jump to the farthest point in free sight with the clearance).
@@ -198,7 +241,7 @@ class GlobalPlanner:
         path = None
         for w in worlds:
             planner = cached_plan_path if w is world else plan_path
-            for margin in sorted({self.margin, min(self.margin, 0.1), 0.0}, reverse=True):
+            for margin in plan_margins(self.margin):
                 path = planner(w, state.pos[e, n], goal, float(state.radius[e, n]) + margin)
                 if path is not None:
                     break

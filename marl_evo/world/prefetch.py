@@ -8,13 +8,16 @@ the local map cache, so only the agents cross the process boundary; under a curr
 (`schedule_pairs`: each (config, seed) pair of the episodes to come, most configs seen once) the map
 travels too (a small pickle; the map is what costs most to draw). A scenario that is not ready when it
 is needed, or whose agents cannot be placed (`PlacementError`: the learner redraws it), is built locally
-(never waited for): the prefetcher can make a run faster, never different.
+(never waited for): the prefetcher can make a run faster, never different. A ``prepare`` function (of a
+higher layer: the navigator's first plan of the robot) runs on each scenario in the worker too, and its
+result comes back with the scenario (`take_prepared`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
+from typing import Any
 
 from marl_evo.config import EnvConfig
 from marl_evo.executors import process_pool
@@ -29,19 +32,21 @@ MAPS_KEPT = 256
 """Maps that came with scheduled pairs kept per (config, pool index), so a config seen again reuses one
 map object (and the caches it has built) as the local map cache would."""
 
-_Transport = tuple  # (seed, agents, key, map_index, map or None): a scenario without its config
+_Transport = tuple  # (seed, agents, key, map_index, map or None, prepared): a scenario without its config
 
 
 def build_for_transport(config: EnvConfig, seeds: Sequence[int], pedestrian_controller: str | None,
-                        map_pool: int) -> list[_Transport]:
+                        map_pool: int, prepare: Callable[[Scenario], Any] | None = None) -> list[_Transport]:
     """The scenarios of ``seeds``, without their config and map (run in the worker)."""
-    return build_pairs_for_transport([(config, s) for s in seeds], pedestrian_controller, map_pool, ship_maps=False)
+    return build_pairs_for_transport([(config, s) for s in seeds], pedestrian_controller, map_pool, prepare,
+                                     ship_maps=False)
 
 
 def build_pairs_for_transport(pairs: Sequence[tuple[EnvConfig, int]], pedestrian_controller: str | None,
-                              map_pool: int, ship_maps: bool = True) -> list[_Transport | None]:
-    """The scenarios of (config, seed) ``pairs``, without their config, with their map if ``ship_maps``;
-    None for a pair whose agents cannot be placed (run in the worker)."""
+                              map_pool: int, prepare: Callable[[Scenario], Any] | None = None,
+                              ship_maps: bool = True) -> list[_Transport | None]:
+    """The scenarios of (config, seed) ``pairs``, without their config, with their map if ``ship_maps``
+    and ``prepare``'s result; None for a pair whose agents cannot be placed (run in the worker)."""
     out: list[_Transport | None] = []
     for config, seed in pairs:
         try:
@@ -49,7 +54,8 @@ def build_pairs_for_transport(pairs: Sequence[tuple[EnvConfig, int]], pedestrian
         except PlacementError:
             out.append(None)
             continue
-        out.append((s.seed, s.agents, s.key, s.map_index, s.map if ship_maps else None))
+        out.append((s.seed, s.agents, s.key, s.map_index, s.map if ship_maps else None,
+                    prepare(s) if prepare is not None else None))
     return out
 
 
@@ -60,14 +66,18 @@ class ScenarioPrefetcher:
         pedestrian_controller: as for `build_scenario`.
         map_pool: the number of cached maps per config (a pool is required: maps are not shipped).
         ahead: at most this many scheduled scenarios are kept (older unclaimed ones are dropped).
+        prepare: run on each scenario in the worker; its result comes with the scenario
+            (`take_prepared`). A picklable function (module level, or a ``functools.partial`` of one).
     """
 
-    def __init__(self, pedestrian_controller: str | None, map_pool: int, ahead: int = 1024) -> None:
+    def __init__(self, pedestrian_controller: str | None, map_pool: int, ahead: int = 1024,
+                 prepare: Callable[[Scenario], Any] | None = None) -> None:
         if not map_pool:
             raise ValueError("ScenarioPrefetcher needs a map pool (maps are taken from the local cache)")
 
         self.pedestrian_controller = pedestrian_controller
         self.map_pool = int(map_pool)
+        self.prepare = prepare
         self.ahead = int(ahead)
         self._pool = process_pool(1)
         self._pending: list[tuple[list[EnvConfig], int, Future]] = []  # each pair's config, last position, task
@@ -94,7 +104,7 @@ class ScenarioPrefetcher:
 
     def _submit(self, configs: list[EnvConfig], seeds: list[int], fn, *args) -> None:
         try:
-            future = self._pool.submit(fn, *args, self.pedestrian_controller, self.map_pool)
+            future = self._pool.submit(fn, *args, self.pedestrian_controller, self.map_pool, self.prepare)
         except Exception:  # noqa: BLE001 - a broken worker only means these scenarios are built locally
             return
         for seed in seeds:
@@ -104,6 +114,10 @@ class ScenarioPrefetcher:
 
     def take(self, config: EnvConfig, seed: int) -> Scenario | None:
         """The scenario of (config, seed) if the worker has built it, else None (build it yourself)."""
+        return self.take_prepared(config, seed)[0]
+
+    def take_prepared(self, config: EnvConfig, seed: int) -> tuple[Scenario | None, Any]:
+        """(`take`'s scenario, what ``prepare`` gave for it) or (None, None)."""
         self._collect()
         item = self._ready.pop((config, int(seed)), None)
         position = self._position.pop(int(seed), None)
@@ -111,16 +125,16 @@ class ScenarioPrefetcher:
             self.misses += 1
             if position is not None:  # the worker is behind: drop its queued work that is already passed
                 self._pending = [p for p in self._pending if p[1] > position or not p[2].cancel()]
-            return None
+            return None, None
         self.hits += 1
-        seed_, agents, key, map_index, shipped = item
+        seed_, agents, key, map_index, shipped, prepared = item
         if shipped is None:
             world = cached_map(config, map_index)
         else:
             world = self._maps.setdefault((config, map_index), shipped)
             while len(self._maps) > MAPS_KEPT:
                 self._maps.pop(next(iter(self._maps)))
-        return Scenario(config, seed_, world, agents, key, map_index)
+        return Scenario(config, seed_, world, agents, key, map_index), prepared
 
     def _collect(self) -> None:
         still = []

@@ -107,3 +107,34 @@ def test_prefetching_changes_no_episode():
         for x, y, z in zip(a, b, c):
             assert torch.equal(x, y) and torch.equal(x, z)
     assert hits > 10  # the worker did supply episodes (2 s episodes: many resets in 40 steps)
+
+
+def test_the_navigators_first_plans_made_in_the_worker_change_no_episode(monkeypatch):
+    """With the navigator's waypoints in the observations, the worker also makes each robot's first plan
+    of its episode (`robot_plans_ahead`) and the planner takes it (`prime`): the observations are those
+    of planning everything here, with fewer plans made here."""
+    from marl_evo.planning import global_planner
+
+    rooms = TINY.replace(map_family="rooms", arena_size=12.0, room_number=3, goal_distance_min=4.0,
+                         goal_distance_max=8.0, time_limit=3.0)
+    runs = []
+    for prefetch in (False, True):
+        global_planner._paths.clear()  # every plan made again (the cache is per process)
+        global_planner._maps.clear()
+        made = []
+        real = global_planner.plan_path
+        monkeypatch.setattr(global_planner, "plan_path", lambda *a, **k: made.append(1) or real(*a, **k))
+        env = CrowdVecEnv(rooms, 4, seed=3, map_pool=4, prefetch=prefetch, goal="waypoint")
+        if prefetch:
+            env.prefetcher.wait(timeout=120)
+        gen = torch.Generator().manual_seed(3)
+        try:
+            obs = [env.step(torch.rand(4, 2, generator=gen) * 2 - 1)[0]["policy"].clone() for _ in range(40)]
+            hits = env.prefetcher.hits if prefetch else 0
+        finally:
+            env.close()
+        monkeypatch.setattr(global_planner, "plan_path", real)
+        runs.append((obs, len(made), hits))
+    (plain, made_plain, _), (fetched, made_fetched, hits) = runs
+    assert all(torch.equal(a, b) for a, b in zip(plain, fetched))
+    assert hits > 5 and made_fetched <= made_plain - hits // 2
