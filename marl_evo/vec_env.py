@@ -71,7 +71,7 @@ from marl_evo.planning.navigator import WaypointNavigator
 from marl_evo.sensors.observation import OBSERVATION_KINDS, reads_memory
 from marl_evo.simulation import EXTERNAL, CrowdSimulation
 from marl_evo.world.placement import new_goal
-from marl_evo.world.prefetch import ScenarioPrefetcher
+from marl_evo.world.prefetch import CHUNK, ScenarioPrefetcher
 from marl_evo.world.state import ROBOT
 
 __all__ = ["GOAL_KINDS", "LOG_KEYS", "TRAINING_SEED_BASE", "CrowdVecEnv"]
@@ -296,9 +296,12 @@ class CrowdVecEnv(VecEnv):
         configs = self.slots.upcoming(SLOTS_AHEAD)
         seeds = self._upcoming[: len(configs)]
         new = [(c, s) for c, s in zip(configs, seeds) if self._scheduled.get(s) is not c]
-        if new:
+        # a chunk at a time (each hand-over to the worker costs milliseconds), sooner if it runs short
+        if new and (len(new) >= CHUNK or len(configs) - len(new) < CHUNK):
             self._prefetcher.schedule_pairs(new)
-        self._scheduled = dict(zip(seeds, configs))
+            self._scheduled.update((s, c) for c, s in new)
+        window = set(seeds)
+        self._scheduled = {s: c for s, c in self._scheduled.items() if s in window}
 
     def _waypoint_navigator(self) -> Any:
         """The navigator ``wp+SPEC`` wraps a policy of this observation kind in at evaluation

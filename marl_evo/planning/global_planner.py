@@ -283,12 +283,15 @@ class GlobalPlanner:
         if m == 0:
             return np.zeros((0, 2))
         plans = []
+        # an environment without standing agents cannot make a plan stale unless the plan went around some
+        someone_stands = standing.any(axis=1).tolist() if standing is not None else None
         for e, n in zip(e_idx.tolist(), n_idx.tolist()):
             plan = self.plans.get((e, n))
             goal = (float(state.goal[e, n, 0]), float(state.goal[e, n, 1]))
             if plan is None or plan.key != int(state.key[e]) or plan.goal != goal:
                 plan = self.plans[(e, n)] = self._plan(state, e, n, standing)
-            elif standing is not None and self._stale(state, e, n, plan, standing):
+            elif (standing is not None and (someone_stands[e] or len(plan.avoid))
+                  and self._stale(state, e, n, plan, standing)):
                 plan = self.plans[(e, n)] = self._plan(state, e, n, standing)
                 self.replans += 1
             plans.append(plan)
@@ -399,24 +402,30 @@ class GlobalPlanner:
         """(points [M, K, 2], to_go [M, K]): every ``every``-th plan point from each agent's progress point
         up to ``length`` metres of plan ahead (the last plan point always included), and the plan length
         from each to the plan's end; padded with NaN points and inf lengths."""
-        rows = []
+        reach = round(length / self.spacing)
+        rows: list[tuple[_Plan, list[int]] | None] = []
         for e, n in zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist()):
             plan = self.plans.get((e, n))
             if plan is None:
-                rows.append(np.zeros(0, np.int64))
+                rows.append(None)
                 continue
             last = len(plan.points) - 1
-            stop = min(last, plan.progress + round(length / self.spacing))
-            idx = np.arange(plan.progress, stop + 1, every)
-            rows.append(np.unique(np.append(idx, stop)) if len(idx) else np.array([last]))
-        k = max(1, max(len(r) for r in rows))
+            stop = min(last, plan.progress + reach)
+            idx = list(range(plan.progress, stop + 1, every))  # plain lists: a few points, every step
+            if not idx:
+                idx = [last]
+            elif idx[-1] != stop:
+                idx.append(stop)
+            rows.append((plan, idx))
+        k = max([1] + [len(r[1]) for r in rows if r is not None])
         points = np.full((len(rows), k, 2), np.nan)
         to_go = np.full((len(rows), k), np.inf)
-        for i, (e, n, idx) in enumerate(zip(np.asarray(e_idx).tolist(), np.asarray(n_idx).tolist(), rows)):
-            if len(idx):
-                plan = self.plans[(e, n)]
-                points[i, : len(idx)] = plan.points[idx]
-                to_go[i, : len(idx)] = (len(plan.points) - 1 - idx) * self.spacing
+        for i, row in enumerate(rows):
+            if row is not None:
+                plan, idx = row
+                at = np.array(idx, np.int64)
+                points[i, : len(at)] = plan.points[at]
+                to_go[i, : len(at)] = (len(plan.points) - 1 - at) * self.spacing
         return points, to_go
 
 
