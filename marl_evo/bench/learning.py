@@ -262,6 +262,18 @@ def feature_cache_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONF
     ]
 
 
+def _alternating_rates(runners: dict, iterations: int, batch: int, quick: bool) -> dict:
+    """Per runner, (end-to-end samples/s, learner-alone samples/s), the best of a few rounds in which the
+    runners take turns (so every one sees the same machine load)."""
+    e2e: dict = {key: [] for key in runners}
+    learner: dict = {key: [] for key in runners}
+    for _ in range(2 if quick else 3):
+        for key, runner in runners.items():
+            e2e[key].append(time_learn(runner, iterations) / (iterations * batch))
+            learner[key].append(_time_update(runner, 1 if quick else 3) / batch)
+    return {key: (1 / min(e2e[key]), 1 / min(learner[key])) for key in runners}
+
+
 def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG) -> list[Row]:
     """The shipped model's training end to end (collection + update, as ``marl-evo train`` runs it) over
     its learner alone, with the fixed features computed once per observation (the actor's ``policy`` and
@@ -279,21 +291,15 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
         with contextlib.redirect_stdout(io.StringIO()):
             runners[share] = runner_class()(FeatureCache.wrap(env, resolved, share=share), train_cfg(resolved),
                                             log_dir=None, device="cpu")
-    batch = num_envs * steps
-    e2e: dict[bool, list[float]] = {True: [], False: []}
-    learner: dict[bool, list[float]] = {True: [], False: []}
     try:
-        for _ in range(2 if quick else 3):  # alternating: both see the same machine load
-            for share, runner in runners.items():
-                e2e[share].append(time_learn(runner, iterations) / (iterations * batch))
-                learner[share].append(_time_update(runner, 1 if quick else 3) / batch)
+        rates = _alternating_rates(runners, iterations, num_envs * steps, quick)
     finally:
         for runner in runners.values():
             runner.env.close()
     out: list[Row] = []
     for share in (True, False):
         how = "features once per observation" if share else "features once per group (before)"
-        rate, alone = 1 / min(e2e[share]), 1 / min(learner[share])
+        rate, alone = rates[share]
         out.append((f"PPO end to end, shipped model, {num_envs} envs x {steps} steps, {how}", rate, "samples/s"))
         out.append((f"shipped model: end to end / learner alone, {how}", rate / alone, "x"))
     return out
@@ -341,13 +347,7 @@ def as_trained_rows(quick: bool = False, *, config: str | Path = NAVIGATOR_CONFI
                 course.start(runner, env, 0)
                 runner.iteration_callbacks.append(course.after_iteration)
             runners[prefetch] = runner
-        batch = num_envs * steps
-        e2e: dict[bool, list[float]] = {True: [], False: []}
-        learner: dict[bool, list[float]] = {True: [], False: []}
-        for _ in range(2 if quick else 3):  # alternating: both see the same machine load
-            for prefetch, runner in runners.items():
-                e2e[prefetch].append(time_learn(runner, iterations) / (iterations * batch))
-                learner[prefetch].append(_time_update(runner, 1 if quick else 3) / batch)
+        rates = _alternating_rates(runners, iterations, num_envs * steps, quick)
     finally:
         for runner in runners.values():
             runner.env.close()
@@ -357,7 +357,7 @@ def as_trained_rows(quick: bool = False, *, config: str | Path = NAVIGATOR_CONFI
     name = f"shipped navigator's training as run ({Path(config).name}: curriculum, waypoints), {num_envs} envs x {steps} steps"
     for prefetch in (True, False):
         how = "scenarios drawn in the worker" if prefetch else "scenarios drawn in the loop (before)"
-        rate, alone = 1 / min(e2e[prefetch]), 1 / min(learner[prefetch])
+        rate, alone = rates[prefetch]
         out.append((f"PPO end to end, {name}, {how}", rate, "samples/s"))
         out.append((f"{name}: end to end / learner alone, {how}", rate / alone, "x"))
     return out
