@@ -166,8 +166,9 @@ def prime(walls: np.ndarray, start: np.ndarray, goal: np.ndarray, plans: list[tu
     start = np.asarray(start, dtype=np.float64).reshape(2)
     goal = np.asarray(goal, dtype=np.float64).reshape(2)
     for clearance, path in plans:
-        _paths[(id(world), start.tobytes(), goal.tobytes(), float(clearance))] = (world, None if path is None else path.copy())
-        _paths.move_to_end((id(world), start.tobytes(), goal.tobytes(), float(clearance)))
+        key = (id(world), start.tobytes(), goal.tobytes(), float(clearance))  # `cached_plan_path`'s key
+        _paths[key] = (world, None if path is None else path.copy())
+        _paths.move_to_end(key)
     while len(_paths) > _PATH_CACHE_SIZE:
         _paths.popitem(last=False)
 
