@@ -1,5 +1,6 @@
 """Shared fixtures: where the published GA3C-CADRL checkpoint lives, if it is there at all; one local
-2-CPU Ray cluster for every Ray test of a session."""
+2-CPU Ray cluster for every Ray test of a session; one torch and one numba thread in each of the
+suite's worker processes."""
 
 from __future__ import annotations
 
@@ -14,6 +15,16 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 def shared_dir() -> Path:
     """The ``shared/`` folder beside the repository (override with MARL_EVO_SHARED)."""
     return Path(os.environ.get("MARL_EVO_SHARED", REPO_ROOT.parent / "shared"))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In a pytest-xdist worker (the suite runs two, `pyproject.toml`), torch and numba on one thread each:
+    two workers with two threads each on a 2-core machine wait for each other's threads
+    (`marl_evo.threads`)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        from marl_evo.threads import limit_threads
+
+        limit_threads(1)
 
 
 @pytest.fixture(autouse=True, scope="session")
