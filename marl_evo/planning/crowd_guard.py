@@ -61,7 +61,22 @@ def guard_crowd(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: 
                 horizon: int = CROWD_HORIZON, margin: float = CROWD_MARGIN,
                 pred: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The guarded (speed, turn) [M] of agents (e_idx, n_idx) given their proposed ones (within limits);
-    ``pred`` as `_first_contact`'s."""
+    ``pred`` as `_first_contact`'s. The proposals are rolled out first, alone; the grid only for those
+    predicted to make contact (the others pass unchanged, as they would among the grid's candidates)."""
+    alone = _first_contact(state, e_idx, n_idx, speed[:, None], turn[:, None], horizon, margin, pred)[:, 0]
+    risky = np.flatnonzero(alone <= horizon)
+    if len(risky) == 0:
+        return speed, turn
+    speed, turn = speed.copy(), turn.copy()
+    speed[risky], turn[risky] = _nearest_latest(state, e_idx[risky], n_idx[risky], speed[risky], turn[risky], horizon,
+                                                margin, None if pred is None else pred[risky])
+    return speed, turn
+
+
+def _nearest_latest(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: np.ndarray, turn: np.ndarray,
+                    horizon: int, margin: float, pred: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Among the proposal and the grid's actions, the one whose first predicted contact comes latest,
+    nearest the proposal among ties (module docstring)."""
     v_max = state.v_max[e_idx, n_idx]
     max_turn = state.max_turn[e_idx, n_idx]
     sf, tf = np.meshgrid(np.asarray(SPEEDS), np.linspace(-1.0, 1.0, TURNS), indexing="ij")
@@ -73,7 +88,7 @@ def guard_crowd(state: WorldState, e_idx: np.ndarray, n_idx: np.ndarray, speed: 
     near = np.hypot((cand_v - speed[:, None]) / np.maximum(v_max[:, None], 1e-9),
                     (cand_t - turn[:, None]) / np.maximum(max_turn[:, None], 1e-9))
     score = first * 10.0 - near  # latest contact first; among equals the nearest (near < 10 always)
-    best = np.where(first[:, 0] > horizon, 0, np.argmax(score, axis=1))
+    best = np.where(first[:, 0] > horizon, 0, np.argmax(score, axis=1))  # 0: the proposal is clear after all
     rows = np.arange(len(e_idx))
     return cand_v[rows, best], cand_t[rows, best]
 
