@@ -113,20 +113,33 @@ def plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance:
     return path
 
 
+def _path_key(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance: float) -> tuple:
+    """The key of a plan in `cached_plan_path`'s memory (also `prime`'s)."""
+    start = np.asarray(start, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal, dtype=np.float64).reshape(2)
+    return id(world), start.tobytes(), goal.tobytes(), float(clearance)
+
+
+def _remember_path(key: tuple, world: Map | None, path: np.ndarray | None) -> None:
+    """Keep a plan (a copy) under ``key``, the newest; the oldest beyond the memory's size go."""
+    _paths[key] = (world, None if path is None else path.copy())  # the map held: its id stays unique
+    _paths.move_to_end(key)
+    while len(_paths) > _PATH_CACHE_SIZE:
+        _paths.popitem(last=False)
+
+
 def cached_plan_path(world: Map | None, start: np.ndarray, goal: np.ndarray, clearance: float) -> np.ndarray | None:
     """`plan_path`, remembered per (map, start, goal, clearance): the runs of a suite cell that start
     every episode from the same pose on the same map (a 120 m path takes seconds to tighten) plan once."""
     start = np.asarray(start, dtype=np.float64).reshape(2)
     goal = np.asarray(goal, dtype=np.float64).reshape(2)
-    key = (id(world), start.tobytes(), goal.tobytes(), float(clearance))
+    key = _path_key(world, start, goal, clearance)
     hit = _paths.get(key)
     if hit is not None and hit[0] is world:
         _paths.move_to_end(key)
         return None if hit[1] is None else hit[1].copy()
     path = plan_path(world, start, goal, clearance)
-    _paths[key] = (world, None if path is None else path.copy())  # the map held: its id stays unique
-    if len(_paths) > _PATH_CACHE_SIZE:
-        _paths.popitem(last=False)
+    _remember_path(key, world, path)
     return path
 
 
@@ -163,14 +176,8 @@ def prime(walls: np.ndarray, start: np.ndarray, goal: np.ndarray, plans: list[tu
     they had been made here: the planner then takes them instead of planning (the same paths, since a
     plan is a pure function of the map, the ends and the clearance)."""
     world = map_from_walls(walls)
-    start = np.asarray(start, dtype=np.float64).reshape(2)
-    goal = np.asarray(goal, dtype=np.float64).reshape(2)
     for clearance, path in plans:
-        key = (id(world), start.tobytes(), goal.tobytes(), float(clearance))  # `cached_plan_path`'s key
-        _paths[key] = (world, None if path is None else path.copy())
-        _paths.move_to_end(key)
-    while len(_paths) > _PATH_CACHE_SIZE:
-        _paths.popitem(last=False)
+        _remember_path(_path_key(world, start, goal, clearance), world, path)
 
 
 def tighten(world: Map, path: np.ndarray, clearance: float, spacing: float = 0.05, passes: int = 2) -> np.ndarray:
