@@ -19,8 +19,8 @@ def test_simulation_rows():
 def test_learning_rows_put_the_environment_beside_the_learner():
     rows = {name: (value, unit) for name, value, unit in learning.rows(quick=True)}
     # (an environment-side row is inf when a noisy timing puts the learner above end to end)
-    assert len(rows) == 12 and all(value > 0 for value, _ in rows.values())
-    assert sum(unit == "samples/s" for _, unit in rows.values()) == 9
+    assert len(rows) == 16 and all(value > 0 for value, _ in rows.values())
+    assert sum(unit == "samples/s" for _, unit in rows.values()) == 11
     assert any("prefetched in a worker" in n for n in rows) and any("learner alone" in n for n in rows)
     assert sum("environment side alone" in n for n in rows) == 2
     # the shipped model's learner with its fixed features cached and computed, and their ratio
@@ -32,7 +32,13 @@ def test_learning_rows_put_the_environment_beside_the_learner():
     assert rows[ratio_name][0] == pytest.approx(cached / computed)
     # the shipped model end to end over its learner alone, features once per observation and per group
     ratios = [n for n, (_, unit) in rows.items() if unit == "x" and "end to end / learner alone" in n]
-    assert len(ratios) == 2 and any("(before)" in n for n in ratios)
+    assert len(ratios) == 4 and any("(before)" in n for n in ratios)
+    # and with the update overlapped in a learner process, beside the serial loop of the same run
+    (serial,) = [n for n in ratios if "serial loop" in n]
+    (overlapped,) = [n for n in ratios if "update overlapped" in n]
+    e2e = {k: rows[n][0] for n in rows for k in ("serial loop", "overlapped")
+           if k in n and rows[n][1] == "samples/s"}
+    assert rows[overlapped][0] / rows[serial][0] == pytest.approx(e2e["overlapped"] / e2e["serial loop"])
 
 
 def test_feature_cache_rows_need_a_model_with_features(tmp_path):

@@ -85,12 +85,17 @@ def ppo_runner(num_envs: int, steps: int, observation: str = "full", actions: st
 
 
 def time_learn(runner, iterations: int) -> float:
+    """Seconds for ``iterations`` of ``runner.learn`` after a warm-up iteration; an overlapped runner's
+    update in flight (`marl_evo.training.overlap`) is waited for at both ends."""
+    wait = getattr(runner, "wait_update", lambda: 0.0)
     with contextlib.redirect_stdout(io.StringIO()):
         runner.learn(1)  # warm-up: map building, first allocations
         if runner.env.prefetcher is not None:  # and the worker started (in a long run it is ahead all along)
             runner.env.prefetcher.wait(timeout=60)
+        wait()
         t0 = time.perf_counter()
         runner.learn(iterations)
+        wait()
     return time.perf_counter() - t0
 
 
@@ -305,6 +310,53 @@ def end_to_end_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG)
     return out
 
 
+def overlap_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG) -> list[Row]:
+    """The shipped model's training end to end with the update in a learner process, overlapped with the
+    next rollout's collection (``overlap = true``, `marl_evo.training.overlap`), beside the serial loop
+    (features once per observation in both, the config's torch threads) and over the serial runner's
+    learner alone; the two loops alternate in one run."""
+    from marl_evo.threads import current_threads, limit_threads, restore_threads
+    from marl_evo.training.overlap import overlap_runner_class
+
+    num_envs, steps = (16, 16) if quick else (64, 32)
+    iterations = 2 if quick else 6
+    resolved = load_training_config(config)
+    resolved.update(num_envs=num_envs, map_pool=8, prefetch=True)
+    resolved["runner"] = {**resolved["runner"], "num_steps_per_env": steps, "save_interval": 100000}
+    before = current_threads()
+    limit_threads(resolved["threads"])  # as `marl-evo train` runs it (the learner process: one thread too)
+    runners = {}
+    for overlap in (False, True):
+        torch.manual_seed(0)
+        env = build_env(resolved)
+        cls = overlap_runner_class() if overlap else runner_class()
+        with contextlib.redirect_stdout(io.StringIO()):
+            runners[overlap] = cls(FeatureCache.wrap(env, resolved, share=True), train_cfg(resolved), log_dir=None,
+                                   device="cpu")
+    batch = num_envs * steps
+    e2e: dict = {key: [] for key in runners}
+    alone = []
+    try:
+        for _ in range(2 if quick else 3):
+            for key, runner in runners.items():
+                e2e[key].append(time_learn(runner, iterations) / (iterations * batch))
+            alone.append(_time_update(runners[False], 1 if quick else 3) / batch)
+    finally:
+        runners[True].close_learner()
+        for runner in runners.values():
+            runner.env.close()
+        restore_threads(before)
+    learner = 1 / min(alone)
+    serial, overlapped = 1 / min(e2e[False]), 1 / min(e2e[True])
+    name = f"shipped model, {num_envs} envs x {steps} steps"
+    return [
+        (f"PPO end to end, {name}, serial loop (same run)", serial, "samples/s"),
+        (f"PPO end to end, {name}, update overlapped in a learner process (overlap = true)", overlapped, "samples/s"),
+        ("shipped model: end to end / learner alone, serial loop (same run)", serial / learner, "x"),
+        ("shipped model: end to end / learner alone, update overlapped", overlapped / learner, "x"),
+    ]
+
+
 NAVIGATOR_CONFIG = Path(__file__).resolve().parents[2] / "policies" / "ppo_rooms.toml"
 NAVIGATOR_POLICY = NAVIGATOR_CONFIG.with_suffix(".pt")
 
@@ -390,6 +442,7 @@ def rows(quick: bool = False) -> list[Row]:
                     1 / env_cost if env_cost > 0 else float("inf"), "samples/s"))
     out.extend(feature_cache_rows(quick))
     out.extend(end_to_end_rows(quick))
+    out.extend(overlap_rows(quick))
     if not quick:  # each curriculum's first update scores configs: tens of seconds, not a quick figure
         out.extend(as_trained_rows())  # (its 360-beam rooms and first update take seconds too)
         out.extend(curriculum_rows())

@@ -58,6 +58,8 @@ TOP_LEVEL = {
     "map_pool": "maps cached per config (a positive integer, or 0 for a new map every episode)",
     "threads": "torch and numba threads (a positive integer)",
     "prefetch": "true or false: draw upcoming scenarios in a worker process",
+    "overlap": "true or false (default false): the PPO update in a learner process, overlapped with the next "
+               "rollout's collection, which acts with the weights one update behind (marl_evo.training.overlap)",
     "env": "an EnvConfig table or a TOML path",
     "runner": "a table of rsl-rl runner keys",
     "algorithm": "a table of PPO keys",
@@ -214,6 +216,10 @@ def resolve_training_config(data: Mapping[str, Any], base_dir: str | Path = ".",
     out["prefetch"] = data.get("prefetch", True)
     if not isinstance(out["prefetch"], bool):
         _fail(source, f"prefetch = {out['prefetch']!r}: expected true or false")
+    if "overlap" in data:  # only where given: the configs of earlier runs resolve as they did
+        if not isinstance(data["overlap"], bool):
+            _fail(source, f"overlap = {data['overlap']!r}: expected true or false")
+        out["overlap"] = data["overlap"]
     if "env" not in data:
         _fail(source, "missing [env]: give an EnvConfig table or env = 'path/to/scenario.toml'")
     out["env"] = _resolve_env(source, data["env"], base_dir)

@@ -37,6 +37,7 @@ from marl_evo.training.curriculum import CurriculumTraining, training_steps
 from marl_evo.training.evaluation import final_evaluation
 from marl_evo.training.features import FeatureCache
 from marl_evo.training.imitation import load_start, run_imitation, start_steps
+from marl_evo.training.overlap import overlap_runner_class
 from marl_evo.training.progress import Progress
 from marl_evo.training.slots import CurriculumSlots
 from marl_evo.vec_env import CrowdVecEnv
@@ -111,6 +112,7 @@ def train(
               if resolved.get("curriculum") else None)
     env = build_env(resolved, course.curriculum if course else None)
     log_file = open(run_dir / "train.log", "a", encoding="utf-8")
+    runner = None
     try:
         runner = _make_runner(resolved, env, run_dir, log_file, course, cache_features)
         done = resume(runner, run_dir, stream)
@@ -129,6 +131,8 @@ def train(
         elif not quiet:
             print(f"train {name}: already at {done} iteration(s), nothing to train", file=stream, flush=True)
     finally:
+        if runner is not None and hasattr(runner, "close_learner"):  # overlap = true: its learner process
+            runner.close_learner()
         log_file.close()
         env.close()
     if course is not None:
@@ -183,7 +187,8 @@ def _make_runner(resolved: Mapping[str, Any], env: Any, run_dir: Path, log_file:
     own console output to train.log, with the policy's metadata and the curriculum in its checkpoints."""
     learner_env = FeatureCache.wrap(env, resolved) if cache_features else env
     with contextlib.redirect_stdout(log_file):
-        runner = runner_class()(learner_env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
+        cls = overlap_runner_class() if resolved.get("overlap") else runner_class()
+        runner = cls(learner_env, train_cfg(resolved), log_dir=str(run_dir), device="cpu")
         runner.add_git_repo_to_log(str(Path(__file__).resolve()))
     runner.policy = policy_meta(resolved, env)
     if course is not None:
