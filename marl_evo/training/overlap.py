@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-__all__ = ["LEARNER_SEED", "LearnerProcess", "overlap_runner_class"]
+__all__ = ["LEARNER_SEED", "PRELOAD", "LearnerProcess", "overlap_runner_class"]
 
 LEARNER_SEED = 0x0E71
 """Mixed with the run's seed for the learner process's random stream (the mini-batch shuffles)."""
@@ -133,11 +133,21 @@ def _proximal(alg: Any) -> None:
     st.distribution_params = tuple(p.reshape(steps, envs, *p.shape[1:]) for p in params)
 
 
+PRELOAD = ["marl_evo.evaluation.plan", "marl_evo.policies.rsl_models", "rsl_rl.algorithms"]
+"""What the fork server imports once (as `marl_evo.executors.process_pool`'s, whichever starts it first):
+a learner then starts in a fraction of a second instead of the seconds of a fresh interpreter's imports."""
+
+
 class LearnerProcess:
-    """The PPO update in a worker process (spawned: a fresh interpreter, one torch thread)."""
+    """The PPO update in a worker process, forked from a fork server (a fresh, single-threaded
+    interpreter: safe next to torch's threads) or spawned where there is none; one torch thread."""
 
     def __init__(self, cfg: dict, obs: TensorDict, num_envs: int, num_actions: int) -> None:
-        ctx = mp.get_context("spawn")
+        if "forkserver" in mp.get_all_start_methods():
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload(PRELOAD)
+        else:  # pragma: no cover - platforms without a fork server
+            ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_serve, args=(child, cfg, _to_numpy(obs), num_envs, num_actions),
                                  daemon=True, name="marl-evo-learner")
@@ -198,8 +208,15 @@ class _Behaviour:
         self.runner._restored_overlap = dict(state) if state else None
 
 
+_OVERLAP_RUNNER: type | None = None
+
+
 def overlap_runner_class() -> type:
-    """The project's runner (`marl_evo.training.checkpoint.runner_class`) with the overlapped loop."""
+    """The project's runner (`marl_evo.training.checkpoint.runner_class`) with the overlapped loop (built
+    on first use, as that one)."""
+    global _OVERLAP_RUNNER
+    if _OVERLAP_RUNNER is not None:
+        return _OVERLAP_RUNNER
     from rsl_rl.utils import find_nonfinite, raise_if_nonfinite
 
     from marl_evo.training.checkpoint import runner_class
@@ -340,4 +357,5 @@ def overlap_runner_class() -> type:
                 raise
             self.logger.stop_logging_writer()
 
+    _OVERLAP_RUNNER = OverlapRunner
     return OverlapRunner
