@@ -337,7 +337,7 @@ def overlap_rows(quick: bool = False, *, config: str | Path = SHIPPED_CONFIG) ->
     e2e: dict = {key: [] for key in runners}
     alone = []
     try:
-        for _ in range(2 if quick else 3):
+        for _ in range(1 if quick else 3):
             for key, runner in runners.items():
                 e2e[key].append(time_learn(runner, iterations) / (iterations * batch))
             alone.append(_time_update(runners[False], 1 if quick else 3) / batch)
