@@ -166,7 +166,11 @@ def test_quick_waypoint_study_tests_each_mode(tmp_path):
     study = load_study(REPO / "curricula" / "study_waypoint.toml").quick()
     assert [(m.name, m.goal, m.modes) for m in study.methods] == [
         ("uniform", "goal", ("plain", "wp+")), ("uniform_waypoint", "waypoint", ("wp+",))]
-    study = replace(study, seeds=study.seeds[:1])  # the modes, not the seeds, are under test here
+    # the modes, not the seeds or the sets' sizes, are under test here: one seed, one episode per config
+    study = replace(study, seeds=study.seeds[:1], validation=replace(study.validation, episodes=1),
+                    test_uniform=replace(study.test_uniform, episodes=1),
+                    test_hardest=replace(study.test_hardest, episodes=1),
+                    test_out_of_range=replace(study.test_out_of_range, episodes=1))
     data = run_study(study, tmp_path, workers=0, quiet=True)
     assert list(data["methods"]) == ["uniform", "uniform (wp+)", "uniform_waypoint"]
     keys = {json.loads(line)["key"].split("|")[0] for line in (tmp_path / "test.jsonl").read_text().splitlines()[1:]}
