@@ -74,7 +74,7 @@ class SetSpec:
 
     @classmethod
     def from_dict(cls, source: str, data: Mapping[str, Any], *, configs_needed: bool = True) -> SetSpec:
-        check_keys(source, data, ("configs", "episodes", "seed", "ranges"))
+        check_keys(source, data, ("configs", "episodes", "seed") + (("ranges",) if configs_needed else ()))
         configs = check_int(source, "configs", data.get("configs", 1), 1) if configs_needed else 0
         ranges = []
         for name, bounds in dict(data.get("ranges", {})).items():

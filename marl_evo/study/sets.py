@@ -8,6 +8,9 @@
 * test "out_of_range" (c): configs drawn over the training ranges with some ranges replaced by values
   beyond them (more rooms, more and faster pedestrians).
 
+Every drawn set (validation, (a), (c)) takes a ``ranges`` table of its own (e.g. a validation set of one-room
+maps only: ``ranges = { room_number = [1, 1] }``); the hardest set is not drawn and takes none.
+
 Episode seeds are ``seed + k`` (the same for every config of a set: configs are compared on the same
 draws), far below the training environment's seeds (`marl_evo.vec_env.TRAINING_SEED_BASE`), so no
 evaluation episode is a training episode. Nothing here is used to choose anything but the validation set.
@@ -51,6 +54,8 @@ def out_of_range(ranges: VariableRanges, spec: SetSpec) -> VariableRanges:
 
 
 def _drawn(name: str, ranges: VariableRanges, spec: SetSpec) -> EvalSet:
+    """``spec.configs`` configs drawn from its seed over ``ranges`` with the set's own ``ranges`` overrides."""
+    ranges = out_of_range(ranges, spec)
     rng = np.random.default_rng([spec.seed, 0x5E7])
     width = len(str(spec.configs - 1))
     configs = tuple((f"{name}-{i:0{width}d}", ranges.sample(rng)) for i in range(spec.configs))
@@ -68,7 +73,7 @@ def test_sets(study: StudyConfig, ranges: VariableRanges) -> list[EvalSet]:
     return [
         _drawn("uniform", ranges, study.test_uniform),
         EvalSet("hardest", hardest, _seeds(study.test_hardest)),
-        _drawn("out_of_range", out_of_range(ranges, study.test_out_of_range), study.test_out_of_range),
+        _drawn("out_of_range", ranges, study.test_out_of_range),
     ]
 
 

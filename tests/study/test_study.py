@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -71,6 +72,23 @@ def test_sets_are_fixed_held_out_and_out_of_range():
     for (name, c) in hardest.configs:
         variable = name.split()[-1]
         assert getattr(c, variable) != getattr(study_moderate(study), variable) or variable == "convexity"
+
+
+def test_every_drawn_set_takes_ranges_of_its_own_and_the_hardest_set_none(tmp_path):
+    body = _write(tmp_path, "").read_text()
+    body = body.replace("[validation]\n", "[validation]\nranges = { room_number = [1, 1] }\n")
+    body = re.sub(r"\[test.uniform\].*\n", "[test.uniform]\nranges = { room_number = [2, 3] }\n", body)
+    (tmp_path / "study.toml").write_text(body)
+    validation, (uniform, _, outside) = evaluation_sets(load_study(tmp_path / "study.toml"))
+    assert {c.room_number for _, c in validation.configs} == {1}
+    assert {c.room_number for _, c in uniform.configs} == {2, 3}
+    assert {c.room_number for _, c in outside.configs} <= set(range(6, 10))
+    shipped_validation, _ = evaluation_sets(load_study(STUDY))  # no ranges of its own: the training ranges
+    assert {c.room_number for _, c in shipped_validation.configs} == set(range(5))
+    hardest = re.sub(r"\[test.hardest\].*\n", "[test.hardest]\nranges = { room_number = [1, 1] }\n", body)
+    (tmp_path / "study.toml").write_text(hardest)
+    with pytest.raises(ValueError, match=r"test.hardest: unknown key\(s\) \['ranges'\]"):
+        load_study(tmp_path / "study.toml")
 
 
 def study_moderate(study):
