@@ -20,11 +20,37 @@ def shared_dir() -> Path:
 def pytest_configure(config: pytest.Config) -> None:
     """In a pytest-xdist worker (the suite runs two, `pyproject.toml`), torch and numba on one thread each:
     two workers with two threads each on a 2-core machine wait for each other's threads
-    (`marl_evo.threads`)."""
+    (`marl_evo.threads`). In the process that starts the workers, where numba's cache is cold (a fresh
+    clone), the kernels are compiled once first (`numba_warmup.py`), not once in each worker."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
         from marl_evo.threads import limit_threads
 
         limit_threads(1)
+    elif getattr(config.option, "numprocesses", None) and _numba_cache_cold():
+        _warm_numba_cache()
+
+
+def _numba_cache_cold() -> bool:
+    """No cached `steer` kernel (the last a warm-up compiles) where numba keeps its cache."""
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    where = Path(root) if root else REPO_ROOT / "marl_evo" / "oracle" / "__pycache__"
+    return not any(where.rglob("steer.steer-*.nbi")) if where.exists() else True
+
+
+def _warm_numba_cache() -> None:
+    import subprocess
+    import sys
+    import tempfile
+
+    from numba_warmup import PARTS
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1", MPLBACKEND="Agg")
+    with tempfile.TemporaryDirectory() as cache:
+        script = str(Path(__file__).with_name("numba_warmup.py"))
+        parts = [subprocess.Popen([sys.executable, script, part, cache], env=env, stdout=subprocess.DEVNULL)
+                 for part in PARTS]
+        for p in parts:
+            p.wait()
 
 
 @pytest.fixture(autouse=True, scope="session")
