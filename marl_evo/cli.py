@@ -84,6 +84,7 @@ COMMAND_MODULES = (
     "marl_evo.commands.evaluate",
     "marl_evo.commands.ceiling",
     "marl_evo.commands.compare",
+    "marl_evo.commands.breakdown",
     "marl_evo.commands.sensitivity",
     "marl_evo.commands.matrix",
     "marl_evo.commands.demo",

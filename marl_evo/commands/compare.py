@@ -9,7 +9,8 @@ from pathlib import Path
 from marl_evo.evaluation.paired import OUTCOMES, format_paired, paired_difference
 
 
-def _read(path: str) -> dict:
+def read_report(path: str) -> dict:
+    """A report of `marl-evo evaluate --json`; a ValueError names a missing or unreadable file."""
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"{path}: no such file (expected a report of `marl-evo evaluate --json`)")
@@ -20,7 +21,7 @@ def _read(path: str) -> dict:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    a, b = _read(args.a), _read(args.b)
+    a, b = read_report(args.a), read_report(args.b)
     rows = []
     for outcome in args.outcome or ["success", "reached"]:
         try:
