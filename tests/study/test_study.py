@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -122,7 +123,7 @@ def test_set_metrics():
 
 
 def test_quick_study_runs_resumes_and_reports(tmp_path):
-    study = load_study(STUDY).quick()
+    study = _one_episode_sets(load_study(STUDY).quick())
     data = run_study(study, tmp_path, workers=0, quiet=True)
     assert set(data["methods"]) == {"uniform", "fixed_hardest"}
     for per_set in data["methods"].values():
@@ -155,6 +156,14 @@ def test_quick_study_runs_resumes_and_reports(tmp_path):
         assert "Held-out figures" in card and "| (a) configs drawn uniformly" in card
 
 
+def _one_episode_sets(study):
+    """The study with one episode per config in each of its sets (the tests here check the machinery)."""
+    return replace(study, validation=replace(study.validation, episodes=1),
+                   test_uniform=replace(study.test_uniform, episodes=1),
+                   test_hardest=replace(study.test_hardest, episodes=1),
+                   test_out_of_range=replace(study.test_out_of_range, episodes=1))
+
+
 def _nan_equal(a, b) -> bool:
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(_nan_equal(a[k], b[k]) for k in a)
@@ -179,16 +188,12 @@ def test_evaluation_modes_are_checked_and_default_to_the_training_goal(tmp_path)
 
 
 def test_quick_waypoint_study_tests_each_mode(tmp_path):
-    from dataclasses import replace
 
     study = load_study(REPO / "curricula" / "study_waypoint.toml").quick()
     assert [(m.name, m.goal, m.modes) for m in study.methods] == [
         ("uniform", "goal", ("plain", "wp+")), ("uniform_waypoint", "waypoint", ("wp+",))]
     # the modes, not the seeds or the sets' sizes, are under test here: one seed, one episode per config
-    study = replace(study, seeds=study.seeds[:1], validation=replace(study.validation, episodes=1),
-                    test_uniform=replace(study.test_uniform, episodes=1),
-                    test_hardest=replace(study.test_hardest, episodes=1),
-                    test_out_of_range=replace(study.test_out_of_range, episodes=1))
+    study = replace(_one_episode_sets(study), seeds=study.seeds[:1])
     data = run_study(study, tmp_path, workers=0, quiet=True)
     assert list(data["methods"]) == ["uniform", "uniform (wp+)", "uniform_waypoint"]
     keys = {json.loads(line)["key"].split("|")[0] for line in (tmp_path / "test.jsonl").read_text().splitlines()[1:]}
@@ -202,7 +207,6 @@ def test_quick_waypoint_study_tests_each_mode(tmp_path):
 
 
 def test_a_baseline_that_does_not_load_is_refused_before_training(tmp_path):
-    from dataclasses import replace
 
     study = replace(load_study(STUDY).quick(), baselines=("straight", "../policies/no_such_policy.pt"))
     with pytest.raises(ValueError, match=r"baselines: '../policies/no_such_policy.pt' does not load"):
