@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from marl_evo.commands.compare import read_report
-from marl_evo.evaluation.breakdown import MAX_DISTINCT, breakdown, format_breakdown
+from marl_evo.evaluation.breakdown import MAX_DISTINCT, breakdown, format_breakdown, plot_breakdown
 
 
 def cmd_breakdown(args: argparse.Namespace) -> int:
@@ -21,6 +21,9 @@ def cmd_breakdown(args: argparse.Namespace) -> int:
     if args.markdown:
         Path(args.markdown).write_text(text + "\n", encoding="utf-8")
         print(f"wrote {args.markdown}")
+    if args.png:
+        plot_breakdown(result, args.png)
+        print(f"wrote {args.png}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1), encoding="utf-8")
         print(f"wrote {args.json}")
@@ -43,6 +46,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--bins", type=int, default=4,
                    help=f"rows for a variable of more than {MAX_DISTINCT} distinct values (default: 4)")
     p.add_argument("--markdown", default=None, help="also write the table here")
+    p.add_argument("--png", default=None, help="also draw the rows as bars beside the ceiling here")
     p.add_argument("--json", default=None, help="write the rows here")
     p.set_defaults(func=cmd_breakdown)
     return p

@@ -21,7 +21,7 @@ import numpy as np
 from marl_evo.evaluation.paired import report_episodes
 from marl_evo.stats import wilson_interval
 
-__all__ = ["MAX_DISTINCT", "breakdown", "format_breakdown", "numeric_variables"]
+__all__ = ["MAX_DISTINCT", "breakdown", "format_breakdown", "numeric_variables", "plot_breakdown"]
 
 MAX_DISTINCT = 8
 """A variable with at most this many distinct values gets a row per value; any other, quantile bins."""
@@ -148,3 +148,35 @@ def format_breakdown(result: Mapping[str, Any]) -> str:
             cells += [f"{p['reached']:.0%}", f"{p['collided']:.0%}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def plot_breakdown(result: Mapping[str, Any], path: str) -> None:
+    """A bar chart of `breakdown`: for each row, every report's success with its 95% interval, and the
+    row's ceiling as a black outline behind them (where the reports have one)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from marl_evo.evaluation.report import save_figure
+
+    rows, names = result["rows"], result["policies"]
+    x = np.arange(len(rows))
+    width = 0.8 / max(len(names), 1)
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(rows) * max(1, len(names)) ** 0.5 + 2), 3.6))
+    if result["ceiling"]:
+        ax.bar(x, [r["ceiling"] for r in rows], 0.9, fill=False, edgecolor="black", linewidth=1.2,
+               label="ceiling (solvable, certified)")
+    for i, name in enumerate(names):
+        mean = np.array([r["policies"][name]["success"] for r in rows])
+        low = np.array([r["policies"][name]["low"] for r in rows])
+        high = np.array([r["policies"][name]["high"] for r in rows])
+        ax.bar(x - 0.4 + width * (i + 0.5), mean, width, yerr=np.stack([mean - low, high - mean]), capsize=2,
+               label=name)
+    ax.set_xticks(x, [f"{r['value']}\n({r['episodes']})" for r in rows])
+    ax.set_xlabel(f"{result['variable']} (episodes)")
+    ax.set_ylabel("collision-free success")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -93,7 +93,9 @@ def test_command_on_a_real_report(tmp_path, capsys):
     report = tmp_path / "r.json"
     assert main(["evaluate", "--policy", "straight", *configs, "--episodes", "3", "--no-progress", "--json", str(report)]) == 0
     capsys.readouterr()
-    assert main(["breakdown", str(report), "--by", "pedestrian_number", "--markdown", str(tmp_path / "b.md")]) == 0
+    assert main(["breakdown", str(report), "--by", "pedestrian_number", "--markdown", str(tmp_path / "b.md"),
+                 "--png", str(tmp_path / "b.png")]) == 0
+    assert (tmp_path / "b.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith(("| 2 |", "| 4 |"))]
     data = json.loads(report.read_text())
