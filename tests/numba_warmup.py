@@ -1,7 +1,8 @@
 """Compile the numba kernels once before the suite's workers start (run by `conftest.py`, one process per
 part, the parts side by side): on a fresh clone each of the two workers would otherwise compile the same
 kernels for itself, about a minute and a half of both cores. Each part runs one short episode of the
-planners whose kernels it compiles; numba's on-disk cache then serves every worker.
+planners whose kernels it compiles (`predictive` alone for the walls-only navigation field); numba's
+on-disk cache then serves every worker.
 
     python tests/numba_warmup.py planner|oracle CACHE_DIR
 """
@@ -12,9 +13,9 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PARTS = {  # policies (and whether with the ceiling) whose kernels each part compiles
-    "planner": (("wp+predictive", False),),
-    "oracle": (("wp+mpc", False), ("oracle", True)),
+PARTS = {  # (policy, config, with the ceiling) whose kernels each part compiles
+    "planner": (("wp+predictive", "paper_hardest", False), ("predictive", "paper_moderate", False)),
+    "oracle": (("wp+mpc", "paper_moderate", False), ("oracle", "paper_moderate", True)),
 }
 
 
@@ -24,8 +25,8 @@ def main(part: str, cache: str) -> None:
 
     from marl_evo.cli import main as cli
 
-    config = str(REPO / "envs" / "paper_moderate.toml")
-    for policy, ceiling in PARTS[part]:
+    for policy, name, ceiling in PARTS[part]:
+        config = str(REPO / "envs" / f"{name}.toml")
         args = ["evaluate", "--no-progress", "--policy", policy, "--config", config, "--episodes", "1",
                 "--num-envs", "1"] + (["--ceiling", "--ceiling-cache", cache] if ceiling else [])
         with contextlib.redirect_stdout(io.StringIO()):
