@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from marl_evo.commands.compare import read_report
+from marl_evo.commands.common import read_report
 from marl_evo.evaluation.breakdown import MAX_DISTINCT, breakdown, format_breakdown, plot_breakdown
 
 

@@ -1,8 +1,9 @@
-"""Helpers the evaluation sub-commands share: executor options, policy discovery, spec lists."""
+"""Helpers the evaluation sub-commands share: executor options, policy discovery, spec lists, reading reports."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 from pathlib import Path
 
@@ -74,3 +75,14 @@ def check_output_path(command: str, option: str, value: str | None, kind: str) -
         raise ValueError(f"{option} {value}: {parent} is a file, so nothing can be written inside it")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {value}: {parent} is not writable")
+
+
+def read_report(path: str) -> dict:
+    """A report of `marl-evo evaluate --json`; a ValueError names a missing or unreadable file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{path}: no such file (expected a report of `marl-evo evaluate --json`)")
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None

@@ -6,18 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from marl_evo.commands.common import read_report
 from marl_evo.evaluation.paired import OUTCOMES, format_paired, paired_difference
-
-
-def read_report(path: str) -> dict:
-    """A report of `marl-evo evaluate --json`; a ValueError names a missing or unreadable file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"{path}: no such file (expected a report of `marl-evo evaluate --json`)")
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

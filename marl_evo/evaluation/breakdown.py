@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from marl_evo.evaluation.paired import report_episodes
+from marl_evo.evaluation.paired import report_episodes, same_episodes
 from marl_evo.stats import wilson_interval
 
 __all__ = ["MAX_DISTINCT", "breakdown", "format_breakdown", "numeric_variables", "plot_breakdown"]
@@ -88,34 +88,28 @@ def breakdown(reports: Sequence[Mapping[str, Any]], variable: str, bins: int = 4
     allowed = numeric_variables(reports[0])
     if variable not in allowed:
         raise ValueError(f"variable {variable!r}: expected one of {allowed}")
-    keys = [(k, s) for k, s, _ in report_episodes(reports[0])]
-    for i, other in enumerate(reports[1:], 1):
-        if [(k, s) for k, s, _ in report_episodes(other)] != keys:
-            raise ValueError(f"report {i + 1} is not of the same episodes as report 1 (other configs or seeds): "
-                             "run both with the same --config/--set, --episodes and --seed")
+    episodes = [report_episodes(r) for r in reports]
+    for i, other in enumerate(episodes[1:], 1):
+        same_episodes(episodes[0], other, f"reports 1 and {i + 1}")
     names = list(names) if names is not None else [str(r.get("policy", f"report {i + 1}")) for i, r in enumerate(reports)]
     if len(names) != len(reports):
         raise ValueError(f"{len(names)} names for {len(reports)} reports")
     runs = _runs(reports[0])
     values = np.array([_as_number(r["config"][variable]) for r in runs])
     group, labels = _groups(values, bins)
-    episodes = [report_episodes(r) for r in reports]
     has_ceiling = all("solvable" in ep for eps in episodes for _, _, ep in eps)
     rows = []
     for g, label in enumerate(labels):
-        configs = np.flatnonzero(group == g)
-        mine = set(configs.tolist())
-        row: dict[str, Any] = {"value": label, "configs": len(configs), "policies": {}}
-        solvable = None
+        mine = set(np.flatnonzero(group == g).tolist())
+        first = [ep for k, _, ep in episodes[0] if k in mine]  # the same episodes in every report
+        n = len(first)
+        solvable = sum(bool(ep["solvable"]) for ep in first) if has_ceiling else 0
+        row: dict[str, Any] = {"value": label, "configs": len(mine), "episodes": n,
+                               "ceiling": solvable / n if has_ceiling and n else None, "policies": {}}
         for name, eps in zip(names, episodes):
             picked = [ep for k, _, ep in eps if k in mine]
-            n = len(picked)
             wins = sum(bool(ep["success"]) for ep in picked)
             low, high = wilson_interval(wins, n)
-            if has_ceiling and solvable is None:
-                solvable = sum(bool(ep["solvable"]) for ep in picked)
-            ceiling = solvable / n if has_ceiling and n else None
-            row["episodes"] = n
             row["policies"][name] = {
                 "success": wins / n if n else math.nan, "low": low, "high": high,
                 "of_ceiling": (wins / solvable) if has_ceiling and solvable else None,
@@ -123,7 +117,6 @@ def breakdown(reports: Sequence[Mapping[str, Any]], variable: str, bins: int = 4
                 "collided": sum((ep["pedestrian_collisions"] > 0) or (ep["wall_collisions"] > 0) for ep in picked) / n
                 if n else math.nan,
             }
-            row["ceiling"] = ceiling
         rows.append(row)
     return {"variable": variable, "policies": names, "ceiling": has_ceiling, "rows": rows}
 

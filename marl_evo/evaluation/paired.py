@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["OUTCOMES", "format_paired", "paired_difference", "report_episodes"]
+__all__ = ["OUTCOMES", "format_paired", "paired_difference", "report_episodes", "same_episodes"]
 
 OUTCOMES = ("success", "reached", "perfscore", "wall_collisions", "pedestrian_collisions")
 """Per-episode fields a paired difference can be taken of."""
@@ -30,14 +30,20 @@ def report_episodes(report: Mapping[str, Any]) -> list[tuple[int, int, Mapping[s
     return [(k, int(ep["seed"]), ep) for k, run in enumerate(runs) for ep in run["episodes"]]
 
 
+def same_episodes(a: Sequence[tuple[int, int, Any]], b: Sequence[tuple[int, int, Any]], what: str = "the two reports") -> None:
+    """A ValueError unless two `report_episodes` lists are of the same (config, seed) episodes in order."""
+    keys_a, keys_b = [(k, s) for k, s, _ in a], [(k, s) for k, s, _ in b]
+    if keys_a != keys_b:
+        raise ValueError(f"{what} are not of the same episodes ({len(keys_a)} and {len(keys_b)} episodes, "
+                         "or other configs or seeds): run both with the same --config/--set, --episodes and --seed")
+
+
 def _aligned(a: Mapping[str, Any], b: Mapping[str, Any], outcome: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if outcome not in OUTCOMES:
         raise ValueError(f"outcome {outcome!r}: expected one of {list(OUTCOMES)}")
     ea, eb = report_episodes(a), report_episodes(b)
-    keys_a, keys_b = [(k, s) for k, s, _ in ea], [(k, s) for k, s, _ in eb]
-    if keys_a != keys_b:
-        raise ValueError(f"the two reports are not of the same episodes ({len(keys_a)} and {len(keys_b)} episodes, "
-                         "or other configs or seeds): run both with the same --config/--set, --episodes and --seed")
+    same_episodes(ea, eb)
+    keys_a = [(k, s) for k, s, _ in ea]
     va = np.array([float(ep[outcome]) for _, _, ep in ea])
     vb = np.array([float(ep[outcome]) for _, _, ep in eb])
     groups = np.array([k for k, _ in keys_a])

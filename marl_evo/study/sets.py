@@ -25,7 +25,7 @@ import numpy as np
 from marl_evo.config import DESIGN_VARIABLES, EnvConfig, VariableRange, VariableRanges
 from marl_evo.study.config import SetSpec, StudyConfig
 
-__all__ = ["EvalSet", "evaluation_sets", "out_of_range", "test_sets", "validation_set"]
+__all__ = ["EvalSet", "evaluation_sets", "set_ranges", "test_sets", "validation_set"]
 
 
 @dataclass(frozen=True)
@@ -45,8 +45,8 @@ def _seeds(spec: SetSpec) -> tuple[int, ...]:
     return tuple(range(spec.seed, spec.seed + spec.episodes))
 
 
-def out_of_range(ranges: VariableRanges, spec: SetSpec) -> VariableRanges:
-    """``ranges`` with the set's overridden ranges (integers stay integers)."""
+def set_ranges(ranges: VariableRanges, spec: SetSpec) -> VariableRanges:
+    """``ranges`` with the set's own overridden ranges (integers stay integers), e.g. (c)'s out of range."""
     table = {r.name: r for r in ranges.ranges}
     for name, (low, high) in spec.ranges:
         table[name] = VariableRange(name, low, high)
@@ -55,7 +55,7 @@ def out_of_range(ranges: VariableRanges, spec: SetSpec) -> VariableRanges:
 
 def _drawn(name: str, ranges: VariableRanges, spec: SetSpec) -> EvalSet:
     """``spec.configs`` configs drawn from its seed over ``ranges`` with the set's own ``ranges`` overrides."""
-    ranges = out_of_range(ranges, spec)
+    ranges = set_ranges(ranges, spec)
     rng = np.random.default_rng([spec.seed, 0x5E7])
     width = len(str(spec.configs - 1))
     configs = tuple((f"{name}-{i:0{width}d}", ranges.sample(rng)) for i in range(spec.configs))

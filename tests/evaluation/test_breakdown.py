@@ -71,7 +71,7 @@ def test_several_reports_of_the_same_episodes_side_by_side_and_other_episodes_re
     text = format_breakdown(result)
     assert text.splitlines()[0].startswith("| room_number | configs | episodes | ceiling | a: success [95%]")
     other = _report(np.random.default_rng(2), 11, 2)
-    with pytest.raises(ValueError, match="report 2 is not of the same episodes"):
+    with pytest.raises(ValueError, match="reports 1 and 2 are not of the same episodes"):
         breakdown([a, other], "room_number")
     with pytest.raises(ValueError, match=r"variable 'map_family': expected one of \['convexity', 'pedestrian_speed', 'room_number'\]"):
         breakdown([a], "map_family")

@@ -188,7 +188,6 @@ def test_evaluation_modes_are_checked_and_default_to_the_training_goal(tmp_path)
 
 
 def test_quick_waypoint_study_tests_each_mode(tmp_path):
-
     study = load_study(REPO / "curricula" / "study_waypoint.toml").quick()
     assert [(m.name, m.goal, m.modes) for m in study.methods] == [
         ("uniform", "goal", ("plain", "wp+")), ("uniform_waypoint", "waypoint", ("wp+",))]
