@@ -47,3 +47,17 @@ def test_bad_config_is_a_clear_error(tmp_path, capsys):
     assert main(["map", "--config", str(cfg), "--out", str(tmp_path / "m.png")]) == 2
     err = capsys.readouterr().err
     assert "room_number = -1" in err and "Traceback" not in err
+
+
+def test_closed_pipe_ends_quietly():
+    # `marl-evo ... | head -1`: a command writing far more than a pipe holds, its reader gone after one line
+    script = ("import sys\n"
+              "from marl_evo import cli\n"
+              "cli.cmd_bench = lambda args: [print('row', i) for i in range(200_000)] and 0\n"
+              "sys.exit(cli.main(['bench']))\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline() == b"row 0\n"
+    proc.stdout.close()
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=30) == 141, stderr
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr
