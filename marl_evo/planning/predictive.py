@@ -205,7 +205,7 @@ class PredictivePlanner(Controller):
     """
 
     observation = None
-    version = 3  # 3: start_turns; 2: hold 5, evade, room 2 m (1: hold 8, no evade, room 1 m)
+    version = 4  # 4: exact turning points (`marl_evo.sensors.tracking`); 3: start_turns; 2: hold 5, evade, room 2 m (1: hold 8, no evade, room 1 m)
 
     def __init__(self, horizon: int = 20, resolution: float = 0.1, sensing_range: float = math.inf,
                  margin: float = 0.05, margin_growth: float = 0.01, step_margin: float = 0.05,

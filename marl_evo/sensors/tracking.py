@@ -12,7 +12,7 @@ identities of what it sees), `update_tracks` records
 * its last two observed velocities (``track_vel``, ``track_prev_vel``): a turn rate;
 * the last two points where it was seen to turn back (``track_turns``, newest first, and how many:
   ``track_n_turns``): an agent that reverses (its velocity turns by more than 120 degrees in one step)
-  reached the extreme point of its old line mid-step and walked back the rest of the step.
+  reached the extreme point of its old line within its last two steps (`_turning_point`).
 
 An agent out of range keeps what was last seen of it. The robot itself and absent agents are never
 tracked. Tracks start empty with every episode (`marl_evo.world.core.load_scenario`).
@@ -62,17 +62,31 @@ def remember(pos: np.ndarray, v: np.ndarray, near: np.ndarray, dt: np.ndarray | 
     norms = np.hypot(v[..., 0], v[..., 1]) * np.hypot(old[..., 0], old[..., 1])
     back = near & seen & (norms > MIN_SPEED**2) & (dot < TURN_BACK_COS * norms)
     if back.any():
-        o = old[back]
-        u = o / np.hypot(o[:, 0], o[:, 1])[:, None]
-        moved = v[back] * np.broadcast_to(dt, back.shape)[back][:, None]
-        depth = 0.5 * (np.hypot(moved[:, 0], moved[:, 1]) + (moved * u).sum(axis=1))
         turns[back, 1] = turns[back, 0]
-        turns[back, 0] = pos[back] - moved + depth[:, None] * u
+        turns[back, 0] = _turning_point(pos[back], v[back], old[back], np.broadcast_to(dt, back.shape)[back])
         n_turns[back] = np.minimum(2, n_turns[back] + 1)
     prev[...] = np.where((near & seen)[..., None], old, v)
     vel[...] = np.where(near[..., None], v, old)
     seen |= near
 
+
+
+def _turning_point(pos: np.ndarray, v: np.ndarray, old: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Where agents [k] at ``pos`` that turned back within their last two steps (velocities ``old``
+    then ``v`` [k, 2], step lengths ``dt`` [k]) reached the end of their line: an agent that walks at
+    one speed s and reflects at the end E covers 2 s dt in the two steps, ``E - x_a`` out and ``E - pos``
+    back along its line, x_a being where it was two steps ago; so E lies (2 s dt + (x_a - pos) . u) / 2
+    beyond ``pos`` along the outbound direction u. Exact for the scripted walkers, whose step that
+    reaches an end carries its rest back along the line: the step shows a reduced speed, forward (the
+    turn is seen one step later, the full step back at speed s) or backward (seen at once, after a full
+    step out). Never behind ``pos``."""
+    so = np.hypot(old[:, 0], old[:, 1])
+    sv = np.hypot(v[:, 0], v[:, 1])
+    full = np.maximum(so, sv) * dt  # s dt: the faster of the two steps was a whole one
+    u = np.where((so >= sv)[:, None], old / np.maximum(so, 1e-12)[:, None], -v / np.maximum(sv, 1e-12)[:, None])
+    back = -(v + old) * dt[:, None]  # x_a - pos
+    ahead = np.maximum(0.5 * (2.0 * full + (back * u).sum(axis=1)), 0.0)
+    return pos + ahead[:, None] * u
 
 
 def steady_turn(delta: np.ndarray, speed: np.ndarray, prev_speed: np.ndarray) -> np.ndarray:

@@ -111,3 +111,28 @@ def test_a_pacing_walkers_turning_points_lie_ahead_on_its_line():
                 along = np.dot(neigh[slot, :2] - b, a - b) / np.dot(a - b, a - b)
                 assert -0.05 <= along <= 1.05
     assert both > 10
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13, 14])
+def test_a_linear_walkers_far_end_is_remembered_exactly(seed):
+    """Once a scripted linear walker has turned back at the far end of its segment, the memory holds that
+    end exactly (the step that reaches it carries its rest back along the line; `_turning_point`), and
+    its start: rooms and speeds up to the paper's hardest, so that steps of 0.4 m end anywhere near an end."""
+    rng = np.random.default_rng(seed)
+    config = paper_ranges().sample(rng).replace(pedestrian_policy=0.0, end_on_collision=False)
+    planner = PredictivePlanner()
+    sim = CrowdSimulation(config, 1, controllers={"p": planner}, robot_controller="p")
+    sim.reset([seed])
+    start = sim.state.pos[0].copy()
+    checked = 0
+    for _ in range(60):
+        done = sim.step().done[0, ROBOT]
+        s = sim.state
+        turns, n_turns = planner.memory.arrays["turns"][0], planner.memory.arrays["n_turns"][0]
+        for j in np.flatnonzero((s.wp_count[0] == 2) & (n_turns == 2)):
+            assert min(np.hypot(*(turns[j] - s.wp[0, j, 0]).T)) < 1e-9  # the far end
+            assert min(np.hypot(*(turns[j] - start[j]).T)) < 1e-9  # the start
+            checked += 1
+        if done:
+            break
+    assert checked > 20
