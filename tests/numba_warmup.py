@@ -1,8 +1,8 @@
 """Compile the numba kernels once before the suite's workers start (run by `conftest.py`, one process per
 part, the parts side by side): on a fresh clone each of the two workers would otherwise compile the same
 kernels for itself, about a minute and a half of both cores. Each part runs one short episode of the
-planners whose kernels it compiles (`predictive` alone for the walls-only navigation field); numba's
-on-disk cache then serves every worker.
+planners whose kernels it compiles (`predictive` alone for the walls-only navigation field; the gap
+planner's by one direct call); numba's on-disk cache then serves every worker.
 
     python tests/numba_warmup.py planner|oracle CACHE_DIR
 """
@@ -31,6 +31,14 @@ def main(part: str, cache: str) -> None:
                 "--num-envs", "1"] + (["--ceiling", "--ceiling-cache", cache] if ceiling else [])
         with contextlib.redirect_stdout(io.StringIO()):
             cli(args)
+    if part == "planner":  # the gap planner's kernels (a waypoint out of sight), which no short episode reaches
+        import numpy as np
+
+        from marl_evo.planning.gap_planner import gap_waypoints
+
+        ranges = np.full((2, 360), 6.0)
+        ranges[:, 80:120] = 1.0
+        gap_waypoints(ranges, np.array([[5.0, 0.5], [3.0, -2.0]]), np.array([0.5, 0.5]), 6.0)
 
 
 if __name__ == "__main__":
