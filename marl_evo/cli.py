@@ -66,7 +66,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         recorder.record()
         if result.done[0, 0]:
             break
-    out = recorder.save_gif(args.out, fps=int(round(1 / config.dt)))
+    out = recorder.save_gif(args.out, fps=round(1 / config.dt))
     print(f"wrote {out} ({len(recorder.frames)} frames)")
     return 0
 

@@ -25,7 +25,7 @@ def test_help(command, capsys):
 
 
 def test_console_script_runs():
-    result = subprocess.run([sys.executable, "-m", "marl_evo.cli", "--help"], capture_output=True, text=True)
+    result = subprocess.run([sys.executable, "-m", "marl_evo.cli", "--help"], capture_output=True, text=True, check=False)
     assert result.returncode == 0 and "maps" in result.stdout and "render" in result.stdout
 
 
