@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 
 from marl_evo.bench import format_table, run
-from marl_evo.commands.common import FILE_OUTPUTS, check_output_path
+from marl_evo.commands.common import FILE_OPTIONS, FILE_OUTPUTS, check_output_path
 from marl_evo.config import EnvConfig, VariableRanges, load_toml, paper_ranges
 from marl_evo.controllers import make_controller
 from marl_evo.maps import generate_map
@@ -173,8 +173,8 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         if getattr(args, "out", None) is not None:
             check_output_path(args.command, "--out", args.out, "file" if args.command in FILE_OUTPUTS else "folder")
-        if getattr(args, "json", None):
-            check_output_path(args.command, "--json", args.json, "file")
+        for option in FILE_OPTIONS:
+            check_output_path(args.command, f"--{option}", getattr(args, option, None), "file")
         return args.func(args)
     except (ValueError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError) as exc:
         # bad input, or an output path that cannot be written: a clear message, no traceback

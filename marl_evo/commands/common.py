@@ -55,12 +55,15 @@ def shipped_policies(root: str | Path | None = None) -> list[str]:
 
 FILE_OUTPUTS = frozenset({"maps", "map", "render", "curriculum-plot"})
 """Commands whose ``--out`` is a file to write; every other command's ``--out`` is a folder."""
+FILE_OPTIONS = ("json", "markdown", "png", "trajectories")
+"""Options that name a file a command writes (where it has them)."""
 
 
 def check_output_path(command: str, option: str, value: str | None, kind: str) -> None:
     """A ValueError naming ``option`` and the path unless ``value`` can be written as a ``kind`` ("folder"
     or "file"): a folder that is an existing file, a file that is an existing folder, a path inside a
-    file, or one whose nearest existing folder is not writable. Checked before any work starts."""
+    file, or one whose nearest existing folder is not writable. Checked before any work starts; a file's
+    missing folders are made then, so that writing it after the work cannot fail on them."""
     if value is None:
         return
     path = Path(value).expanduser()
@@ -75,6 +78,8 @@ def check_output_path(command: str, option: str, value: str | None, kind: str) -
         raise ValueError(f"{option} {value}: {parent} is a file, so nothing can be written inside it")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {value}: {parent} is not writable")
+    if kind == "file":
+        path.parent.mkdir(parents=True, exist_ok=True)
 
 
 def read_report(path: str) -> dict:

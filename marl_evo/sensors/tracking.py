@@ -70,7 +70,6 @@ def remember(pos: np.ndarray, v: np.ndarray, near: np.ndarray, dt: np.ndarray | 
     seen |= near
 
 
-
 def _turning_point(pos: np.ndarray, v: np.ndarray, old: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """Where agents [k] at ``pos`` that turned back within their last two steps (velocities ``old``
     then ``v`` [k, 2], step lengths ``dt`` [k]) reached the end of their line: an agent that walks at

@@ -1,5 +1,6 @@
-"""Every command's --out (and ceiling's --json) that cannot be written, and a checkpoint that is not one:
-a one-line error naming the path, exit code 2, before any work starts."""
+"""Every command's --out and file options (--json, --markdown, --png, --trajectories) that cannot be
+written, and a checkpoint that is not one: a one-line error naming the path, exit code 2, before any work
+starts."""
 
 from __future__ import annotations
 
@@ -76,3 +77,18 @@ def test_a_checkpoint_that_is_not_one(content, tmp_path, capsys):
     assert code == 2 and len(err.splitlines()) == 1
     assert f"'{bad}' is not a marl-evo checkpoint" in err and "it was not loaded" in err
     assert "weights_only" not in err and "will likely succeed" not in err
+
+
+def test_file_options_are_checked_first_and_get_their_folders(tmp_path, capsys):
+    """--json, --markdown, --png, --trajectories: a path inside a file is a one-line error before any work;
+    a path in folders that do not exist yet gets them, so the report written after the work is not lost."""
+    existing = tmp_path / "f"
+    existing.write_text("")
+    for option in ("--json", "--markdown", "--trajectories"):
+        code, err = _run(capsys, ["evaluate", "--policy", "straight", "--episodes", "1", option, str(existing / "x")])
+        assert code == 2 and err.startswith(f"marl-evo evaluate: error: {option} {existing / 'x'}"), err
+    code, err = _run(capsys, ["breakdown", "r.json", "--by", "room_number", "--png", str(existing / "b.png")])
+    assert code == 2 and err.startswith("marl-evo breakdown: error: --png") and len(err.splitlines()) == 1
+    report = tmp_path / "new" / "deeper" / "report.json"
+    code, _ = _run(capsys, ["evaluate", "--no-progress", "--policy", "straight", "--episodes", "1", "--json", str(report)])
+    assert code == 0 and report.is_file()

@@ -206,7 +206,6 @@ def test_quick_waypoint_study_tests_each_mode(tmp_path):
 
 
 def test_a_baseline_that_does_not_load_is_refused_before_training(tmp_path):
-
     study = replace(load_study(STUDY).quick(), baselines=("straight", "../policies/no_such_policy.pt"))
     with pytest.raises(ValueError, match=r"baselines: '../policies/no_such_policy.pt' does not load"):
         run_study(study, tmp_path / "out", workers=0, quiet=True)
